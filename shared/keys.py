@@ -1,0 +1,89 @@
+"""Key expressions: every topic the fleet uses, all under `safeguard/{site}/`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from shared.messages import check_id
+
+ROOT = "safeguard"
+DEFAULT_SITE = "default"
+CONTROL_CENTER = "control_center"
+"""Participant name of the control center in sync mode."""
+
+
+@dataclass(frozen=True)
+class Keys:
+    """Key-expression builders for one site.
+
+    Attributes:
+        site: site id, one chunk.
+    """
+
+    site: str = DEFAULT_SITE
+
+    def __post_init__(self) -> None:
+        check_id(self.site, "site")
+
+    @property
+    def prefix(self) -> str:
+        return f"{ROOT}/{self.site}"
+
+    def robot(self, robot_id: str, *rest: str) -> str:
+        check_id(robot_id, "robot_id")
+        return "/".join((self.prefix, "robot", robot_id, *rest))
+
+    def state(self, robot_id: str = "*") -> str:
+        return self._robot_or_wild(robot_id, "state")
+
+    def sensor(self, robot_id: str, kind: str) -> str:
+        if kind not in ("rgbd", "thermal", "odom"):
+            raise ValueError(f"unknown sensor kind {kind!r}")
+        return self._robot_or_wild(robot_id, "sensor", kind)
+
+    def cmd_vel(self, robot_id: str = "*") -> str:
+        return self._robot_or_wild(robot_id, "cmd", "vel")
+
+    def task(self, robot_id: str = "*") -> str:
+        return self._robot_or_wild(robot_id, "task")
+
+    def checkpoint(self, robot_id: str = "*") -> str:
+        return self._robot_or_wild(robot_id, "checkpoint")
+
+    def alive(self, robot_id: str = "*") -> str:
+        """Liveliness token of a robot agent."""
+        return self._robot_or_wild(robot_id, "alive")
+
+    @property
+    def clock(self) -> str:
+        return f"{self.prefix}/sim/clock"
+
+    def tick_done(self, participant: str = "*") -> str:
+        if participant != "*":
+            check_id(participant, "participant")
+        return f"{self.prefix}/sim/tick/{participant}"
+
+    def sync_participant(self, participant: str = "*") -> str:
+        """Liveliness token a process holds while it takes part in sync ticks."""
+        if participant != "*":
+            check_id(participant, "participant")
+        return f"{self.prefix}/sim/participant/{participant}"
+
+    @property
+    def sim_status(self) -> str:
+        return f"{self.prefix}/sim/status"
+
+    @staticmethod
+    def last_chunk(key: str, from_end: int = 1) -> str:
+        """The chunk `from_end` places from the end of a key (1 = last)."""
+        return str(key).split("/")[-from_end]
+
+    def robot_of(self, key: str) -> str:
+        """The robot id in a `robot/{id}/...` key."""
+        chunks = str(key).split("/")
+        return chunks[chunks.index("robot", 1) + 1]
+
+    def _robot_or_wild(self, robot_id: str, *rest: str) -> str:
+        if robot_id == "*":
+            return "/".join((self.prefix, "robot", "*", *rest))
+        return self.robot(robot_id, *rest)

@@ -1,0 +1,270 @@
+"""Every message on the wire, one frozen dataclass each.
+
+Times (`stamp`) are seconds on the fleet clock (simulation time under `--sync`, Unix time
+otherwise). Positions are metres in the facility frame (x east, y north, z up), angles are
+radians, counter-clockwise from +x. `docs/PROTOCOL.md` lists the key each message travels on.
+"""
+
+from __future__ import annotations
+
+import re
+
+from shared.codec import bounded, message
+
+ID_PATTERN = re.compile(r"^[A-Za-z0-9_\-]{1,48}$")
+"""Ids become key-expression chunks, so they exclude '/', '*', '$', '?', '#' and spaces."""
+
+MAX_PATH_POINTS = 512
+MAX_IMAGE_BYTES = 4 * 1024 * 1024
+
+RobotMode = str
+ROBOT_MODES = ("idle", "patrol", "dispatched", "charging", "fallen", "stopped")
+
+
+def check_id(value: str, what: str) -> None:
+    """Raise ValueError unless `value` is a valid id for key expressions."""
+    if not ID_PATTERN.match(value):
+        raise ValueError(f"{what} {value!r} must match {ID_PATTERN.pattern}")
+
+
+@message
+class Pose2D:
+    """A planar pose.
+
+    Attributes:
+        x: metres.
+        y: metres.
+        yaw: radians, counter-clockwise from +x.
+    """
+
+    x: float = bounded(0.0, lo=-1e4, hi=1e4)
+    y: float = bounded(0.0, lo=-1e4, hi=1e4)
+    yaw: float = bounded(0.0, lo=-10.0, hi=10.0)
+
+
+@message
+class Twist2D:
+    """A planar velocity in the robot's body frame.
+
+    Attributes:
+        vx: forward, m/s.
+        vy: left, m/s.
+        wz: yaw rate, rad/s.
+    """
+
+    vx: float = bounded(0.0, lo=-10.0, hi=10.0)
+    vy: float = bounded(0.0, lo=-10.0, hi=10.0)
+    wz: float = bounded(0.0, lo=-20.0, hi=20.0)
+
+
+@message
+class VelocityCommand:
+    """The agent's command to its locomotion controller (`robot/{id}/cmd/vel`).
+
+    Attributes:
+        robot_id: the robot commanded.
+        stamp: fleet time of the command.
+        twist: desired body velocity; the controller clamps it to the G1's limits.
+    """
+
+    robot_id: str
+    stamp: float = bounded(lo=0.0)
+    twist: Twist2D
+
+    def __post_init__(self) -> None:
+        check_id(self.robot_id, "robot_id")
+
+
+@message
+class Odometry:
+    """Base pose and velocity as the robot's state estimator reports it (`robot/{id}/sensor/odom`).
+
+    Attributes:
+        robot_id: the robot.
+        stamp: fleet time of the measurement.
+        pose: base pose in the facility frame.
+        twist: base velocity in the body frame.
+        z: pelvis height, metres.
+    """
+
+    robot_id: str
+    stamp: float = bounded(lo=0.0)
+    pose: Pose2D
+    twist: Twist2D
+    z: float = bounded(0.0, lo=-10.0, hi=10.0)
+
+    def __post_init__(self) -> None:
+        check_id(self.robot_id, "robot_id")
+
+
+@message
+class CameraIntrinsics:
+    """Pinhole intrinsics in pixels for a width x height image."""
+
+    width: int = bounded(lo=1, hi=4096)
+    height: int = bounded(lo=1, hi=4096)
+    fx: float = bounded(lo=1e-3, hi=1e5)
+    fy: float = bounded(lo=1e-3, hi=1e5)
+    cx: float = bounded(lo=-1e4, hi=1e4)
+    cy: float = bounded(lo=-1e4, hi=1e4)
+
+
+@message
+class RgbdFrame:
+    """One head RGB-D frame (`robot/{id}/sensor/rgbd`).
+
+    Attributes:
+        robot_id: the robot.
+        stamp: fleet time of capture.
+        intrinsics: shared by colour and depth (aligned, as the D455 can deliver them).
+        camera_position: camera origin in the facility frame, metres (x, y, z).
+        camera_rotation: row-major 3x3 rotation, camera frame to facility frame; the camera
+            frame is OpenCV's: x right, y down, z forward.
+        rgb_jpeg: colour image, JPEG.
+        depth_png: depth, 16-bit PNG, millimetres, 0 where no return.
+    """
+
+    robot_id: str
+    stamp: float = bounded(lo=0.0)
+    intrinsics: CameraIntrinsics
+    camera_position: tuple[float, float, float]
+    camera_rotation: tuple[float, float, float, float, float, float, float, float, float]
+    rgb_jpeg: bytes = bounded(max_len=MAX_IMAGE_BYTES)
+    depth_png: bytes = bounded(max_len=MAX_IMAGE_BYTES)
+
+    def __post_init__(self) -> None:
+        check_id(self.robot_id, "robot_id")
+
+
+@message
+class RobotState:
+    """What a robot agent says about itself at 10 Hz (`robot/{id}/state`).
+
+    Attributes:
+        robot_id: the robot.
+        stamp: fleet time.
+        pose: estimated base pose.
+        twist: last commanded body velocity.
+        mode: one of ROBOT_MODES.
+        task_id: the task being executed, "" when none.
+        goal_checkpoint: the checkpoint being walked to, "" when none.
+        path: the planned global path, world (x, y) points, at most MAX_PATH_POINTS.
+        visited: every checkpoint reached so far, in order, with its time (most recent last,
+            capped at MAX_PATH_POINTS).
+        battery: state of charge, 0..1.
+    """
+
+    robot_id: str
+    stamp: float = bounded(lo=0.0)
+    pose: Pose2D
+    twist: Twist2D
+    mode: str = bounded("idle", max_len=16)
+    task_id: str = bounded("", max_len=64)
+    goal_checkpoint: str = bounded("", max_len=64)
+    path: list[tuple[float, float]] = bounded(default_factory=list, max_len=MAX_PATH_POINTS)
+    visited: list[CheckpointVisit] = bounded(default_factory=list, max_len=MAX_PATH_POINTS)
+    battery: float = bounded(1.0, lo=0.0, hi=1.0)
+
+    def __post_init__(self) -> None:
+        check_id(self.robot_id, "robot_id")
+        if self.mode not in ROBOT_MODES:
+            raise ValueError(f"mode {self.mode!r} not one of {ROBOT_MODES}")
+
+
+@message
+class CheckpointVisit:
+    """A robot reached a patrol checkpoint (`robot/{id}/checkpoint`, and inside RobotState).
+
+    Attributes:
+        robot_id: the robot.
+        checkpoint_id: the facility checkpoint.
+        stamp: fleet time it came within the checkpoint's radius.
+    """
+
+    robot_id: str
+    checkpoint_id: str = bounded(max_len=64)
+    stamp: float = bounded(lo=0.0)
+
+    def __post_init__(self) -> None:
+        check_id(self.robot_id, "robot_id")
+
+
+@message
+class PatrolTask:
+    """The control center's patrol assignment for one robot (`robot/{id}/task`).
+
+    Attributes:
+        robot_id: the robot assigned.
+        task_id: unique per assignment; a robot ignores a task id it already runs.
+        checkpoints: checkpoint ids to visit in this order, then loop; empty means hold.
+        stamp: fleet time of issue.
+    """
+
+    robot_id: str
+    task_id: str = bounded(max_len=64)
+    checkpoints: list[str] = bounded(default_factory=list, max_len=256)
+    stamp: float = bounded(lo=0.0)
+
+    def __post_init__(self) -> None:
+        check_id(self.robot_id, "robot_id")
+        check_id(self.task_id, "task_id")
+
+
+@message
+class ClockTick:
+    """The simulator's clock (`sim/clock`), one per control tick.
+
+    Attributes:
+        tick: tick index from 0.
+        stamp: simulation time at this tick, seconds.
+        sync: True when the simulator waits for every participant's TickDone before the next.
+    """
+
+    tick: int = bounded(lo=0)
+    stamp: float = bounded(lo=0.0)
+    sync: bool = False
+
+
+@message
+class TickDone:
+    """A sync participant finished a tick (`sim/tick/{participant}`).
+
+    Attributes:
+        participant: robot id, or "control_center".
+        tick: the tick completed.
+    """
+
+    participant: str
+    tick: int = bounded(lo=0)
+
+    def __post_init__(self) -> None:
+        check_id(self.participant, "participant")
+
+
+@message
+class RobotSimStats:
+    """Ground-truth counters the simulator keeps per robot (for reports and scoring only)."""
+
+    robot_id: str
+    collisions: int = bounded(0, lo=0)
+    distance: float = bounded(0.0, lo=0.0)
+    pose: Pose2D
+
+
+@message
+class SimStatus:
+    """The simulator's status (`sim/status`), at 1 Hz and once more when it finishes.
+
+    Attributes:
+        stamp: simulation time.
+        tick: ticks done.
+        real_time_factor: simulated seconds per wall second over the last interval.
+        robots: per-robot ground-truth counters.
+        finished: True on the last status of a run with a duration.
+    """
+
+    stamp: float = bounded(lo=0.0)
+    tick: int = bounded(lo=0)
+    real_time_factor: float = bounded(0.0, lo=0.0, hi=1e6)
+    robots: list[RobotSimStats] = bounded(default_factory=list, max_len=256)
+    finished: bool = False

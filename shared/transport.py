@@ -1,0 +1,162 @@
+"""Zenoh sessions: one factory for every process, from command-line flags or a config file."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, TypeVar
+
+import zenoh
+
+from shared.codec import WireError, decode, encode
+
+log = logging.getLogger(__name__)
+M = TypeVar("M")
+
+MODES = ("peer", "client", "router")
+
+
+@dataclass(frozen=True)
+class TransportConfig:
+    """How a process joins the Zenoh network.
+
+    Attributes:
+        mode: "peer", "client" or "router".
+        connect: endpoints to connect to, e.g. "tcp/127.0.0.1:7447" or "tls/host:7447".
+        listen: endpoints to listen on.
+        config_file: a zenoh JSON5 config file; the flags above override what it sets.
+        tls_root_ca: CA certificate (PEM) that peers' certificates must chain to.
+        tls_cert: this process's certificate (PEM), for mutual TLS.
+        tls_key: this process's private key (PEM).
+        user: user name for zenoh's user-password authentication.
+        password: password for it.
+        multicast_scouting: discover peers by UDP multicast; off by default so that a
+            process only talks to the endpoints it was given.
+    """
+
+    mode: str = "peer"
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = ()
+    config_file: str | None = None
+    tls_root_ca: str | None = None
+    tls_cert: str | None = None
+    tls_key: str | None = None
+    user: str | None = None
+    password: str | None = None
+    multicast_scouting: bool = False
+    extra: dict[str, Any] = field(default_factory=dict)
+    """Further zenoh config entries, key path to JSON value."""
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f"zenoh mode {self.mode!r} not one of {MODES}")
+        for endpoint in (*self.connect, *self.listen):
+            if "/" not in endpoint:
+                raise ValueError(f"zenoh endpoint {endpoint!r} must look like tcp/HOST:PORT")
+
+    def to_zenoh(self) -> zenoh.Config:
+        """The zenoh.Config this describes."""
+        cfg = zenoh.Config.from_file(self.config_file) if self.config_file else zenoh.Config()
+        entries: dict[str, Any] = {"mode": self.mode}
+        if not self.multicast_scouting:
+            entries["scouting/multicast/enabled"] = False
+        if self.connect:
+            entries["connect/endpoints"] = list(self.connect)
+        if self.listen:
+            entries["listen/endpoints"] = list(self.listen)
+        if self.tls_root_ca:
+            entries["transport/link/tls/root_ca_certificate"] = self.tls_root_ca
+        if self.tls_cert and self.tls_key:
+            entries["transport/link/tls/connect_certificate"] = self.tls_cert
+            entries["transport/link/tls/connect_private_key"] = self.tls_key
+            entries["transport/link/tls/listen_certificate"] = self.tls_cert
+            entries["transport/link/tls/listen_private_key"] = self.tls_key
+            entries["transport/link/tls/enable_mtls"] = True
+        if self.user and self.password:
+            entries["transport/auth/usrpwd/user"] = self.user
+            entries["transport/auth/usrpwd/password"] = self.password
+        entries.update(self.extra)
+        for key, value in entries.items():
+            cfg.insert_json5(key, json.dumps(value))
+        return cfg
+
+
+def add_transport_args(parser: argparse.ArgumentParser, default_mode: str = "peer") -> None:
+    """Add the Zenoh flags every process takes."""
+    g = parser.add_argument_group("zenoh")
+    g.add_argument("--mode", choices=MODES, default=default_mode, help="zenoh session mode")
+    g.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                   help="endpoint to connect to (repeatable), e.g. tcp/127.0.0.1:7447")
+    g.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
+                   help="endpoint to listen on (repeatable)")
+    g.add_argument("--zenoh-config", default=None, metavar="FILE", help="zenoh JSON5 config file")
+    g.add_argument("--tls-root-ca", default=None, metavar="PEM")
+    g.add_argument("--tls-cert", default=None, metavar="PEM")
+    g.add_argument("--tls-key", default=None, metavar="PEM")
+    g.add_argument("--zenoh-user", default=None)
+    g.add_argument("--zenoh-password-file", default=None, metavar="FILE",
+                   help="file holding the zenoh password (kept off the command line)")
+
+
+def transport_from_args(args: argparse.Namespace) -> TransportConfig:
+    """The TransportConfig that add_transport_args' flags describe."""
+    password = None
+    if args.zenoh_password_file:
+        with open(args.zenoh_password_file, encoding="utf-8") as f:
+            password = f.read().strip()
+    return TransportConfig(
+        mode=args.mode,
+        connect=tuple(args.connect),
+        listen=tuple(args.listen),
+        config_file=args.zenoh_config,
+        tls_root_ca=args.tls_root_ca,
+        tls_cert=args.tls_cert,
+        tls_key=args.tls_key,
+        user=args.zenoh_user,
+        password=password,
+    )
+
+
+def open_session(config: TransportConfig) -> zenoh.Session:
+    """Open a zenoh session; close it (or use it as a context manager) when done."""
+    return zenoh.open(config.to_zenoh())
+
+
+class DropCounter:
+    """Counts messages dropped for failing validation, by key prefix."""
+
+    def __init__(self) -> None:
+        self.count = 0
+
+    def drop(self, key: str, error: WireError) -> None:
+        self.count += 1
+        log.warning("dropped bad message on %s: %s", key, error)
+
+
+def typed_handler(
+    cls: type[M], handler: Callable[[str, M], None], drops: DropCounter
+) -> Callable[[zenoh.Sample], None]:
+    """Wrap `handler(key, message)` as a zenoh callback that decodes and validates `cls`.
+
+    A payload that fails validation is counted in `drops`, logged and dropped; it never
+    reaches the handler and never raises into zenoh.
+    """
+
+    def on_sample(sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        try:
+            msg = decode(sample.payload.to_bytes(), cls)
+        except WireError as exc:
+            drops.drop(key, exc)
+            return
+        handler(key, msg)
+
+    return on_sample
+
+
+def put(session: zenoh.Session, key: str, msg: Any) -> None:
+    """Encode and publish a message."""
+    session.put(key, encode(msg))
