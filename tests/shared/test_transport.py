@@ -1,0 +1,38 @@
+"""Real Zenoh sessions in separate processes exchange fleet messages through a router."""
+
+from __future__ import annotations
+
+import queue
+import time
+
+from shared.codec import encode
+from shared.keys import Keys
+from shared.messages import Odometry, Twist2D, VelocityCommand
+from shared.transport import DropCounter, TransportConfig, open_session, put, typed_handler
+from tests.support.procs import process, router
+
+
+def test_processes_exchange_messages_through_the_router() -> None:
+    keys = Keys()
+    got: queue.Queue[Odometry] = queue.Queue()
+    drops = DropCounter()
+    with router() as ep, process("-m", "tests.shared.echo_node", ep) as echo:
+        assert echo.stdout.readline().strip() == "ready"
+        with open_session(TransportConfig(mode="client", connect=(ep,))) as session, \
+                session.declare_subscriber(keys.sensor("*", "odom"),
+                                           typed_handler(Odometry, lambda _k, m: got.put(m), drops)):
+            time.sleep(0.5)  # let the subscription propagate through the router
+            session.put(keys.cmd_vel("g1_0"), b"\x93garbage")  # dropped by the echo node
+            for i in range(20, 0, -1):
+                put(session, keys.cmd_vel("g1_0"),
+                    VelocityCommand(robot_id="g1_0", stamp=i / 10, twist=Twist2D(vx=i / 100)))
+            echoed = [got.get(timeout=10) for _ in range(20)]
+            # A bad payload sent straight to our subscriber is counted and dropped too.
+            session.put(keys.sensor("g1_9", "odom"), encode(VelocityCommand(
+                robot_id="g1_9", stamp=0.0, twist=Twist2D())))
+            deadline = time.monotonic() + 5
+            while drops.count == 0 and time.monotonic() < deadline:
+                time.sleep(0.05)
+    assert [o.stamp for o in echoed] == [i / 10 for i in range(20, 0, -1)]
+    assert echoed[0].pose.x == 0.2
+    assert drops.count == 1
