@@ -1,0 +1,477 @@
+"""`python -m fleet.sim`: the simulated plant and its G1 robots on the Zenoh wire.
+
+One control tick (1 / --control-rate seconds) goes:
+  1. publish each robot's Odometry, and its RgbdFrame on camera ticks;
+  2. publish ClockTick (and SimStatus once per simulated second);
+  3. in --sync, wait until every sync participant has sent TickDone for this tick;
+     in real time, sleep until the tick's wall-clock deadline;
+  4. apply each robot's latest VelocityCommand (zero once it is older than 0.5 s of fleet
+     time: the watchdog) and advance the locomotion by one tick.
+So what a participant sends while handling tick n moves the robots before tick n+1.
+Stamps are simulation seconds from 0 under --sync and Unix time (start time plus simulation
+time) otherwise.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede importing mujoco
+
+import argparse
+import logging
+import math
+import signal
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import zenoh
+
+from fleet.locomotion import LOCOMOTION_BACKENDS, make_locomotion
+from fleet.sensors import CameraConfig, RgbdCamera, odometry
+from fleet.world import MAX_ROBOTS, build_world
+from shared.clock import TickBarrier
+from shared.codec import encode
+from shared.facility import Facility, FacilityError, load_facility
+from shared.keys import DEFAULT_SITE, Keys
+from shared.messages import (
+    ClockTick,
+    Pose2D,
+    RobotSimStats,
+    SimStatus,
+    VelocityCommand,
+    check_id,
+)
+from shared.transport import (
+    DropCounter,
+    TransportConfig,
+    add_transport_args,
+    open_session,
+    transport_from_args,
+    typed_handler,
+)
+
+log = logging.getLogger("fleet.sim")
+
+EXIT_NO_PARTICIPANTS = 3
+"""Exit status when --sync participants did not all join in time."""
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """What `fleet.sim` simulates and how it keeps time."""
+
+    facility: str = "default"
+    """Facility name (a file in shared/facilities) or path to a facility YAML file."""
+    robots: int = 3
+    """Number of G1 robots."""
+    robot_prefix: str = "g1_"
+    """Robot ids are this prefix plus 0..robots-1."""
+    seed: int = 0
+    """Seed of every random choice in the simulator."""
+    duration: float = 0.0
+    """Simulated seconds to run; 0 runs until SIGTERM or Ctrl-C."""
+    sync: bool = False
+    """Advance a tick only after every sync participant has reported it done."""
+    sync_participants: int | None = None
+    """Participants to wait for before tick 0 under --sync; None means robots + 1."""
+    sync_join_timeout: float = 120.0
+    """Wall seconds to wait for the participants before giving up."""
+    site: str = DEFAULT_SITE
+    """Site id, the key-expression chunk after `safeguard/`."""
+    control_rate: float = 20.0
+    """Control ticks per simulated second."""
+    camera_rate: float = 5.0
+    """RGB-D frames per simulated second and robot."""
+    cameras: bool = True
+    """Render and publish RGB-D frames."""
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    """Head-camera resolution and encoding."""
+    locomotion: str = "kinematic"
+    """Locomotion backend, one of fleet.locomotion.LOCOMOTION_BACKENDS."""
+    g1_model: str | None = None
+    """A G1 MJCF file; None uses fleet/assets/g1.xml."""
+    command_timeout: float = 0.5
+    """Fleet seconds after which a robot's last VelocityCommand counts as zero."""
+    status_period: float = 1.0
+    """Simulated seconds between SimStatus messages."""
+
+    @property
+    def robot_ids(self) -> list[str]:
+        return [f"{self.robot_prefix}{i}" for i in range(self.robots)]
+
+    @property
+    def dt(self) -> float:
+        """Seconds per control tick."""
+        return 1.0 / self.control_rate
+
+    @property
+    def camera_every(self) -> int:
+        """Ticks between camera frames."""
+        return max(1, round(self.control_rate / self.camera_rate))
+
+    @property
+    def status_every(self) -> int:
+        """Ticks between SimStatus messages."""
+        return max(1, round(self.status_period * self.control_rate))
+
+    @property
+    def total_ticks(self) -> int | None:
+        """Ticks in the run, None when it runs until stopped."""
+        return round(self.duration * self.control_rate) if self.duration > 0 else None
+
+    @property
+    def participants(self) -> int:
+        """Sync participants to wait for before tick 0."""
+        return self.robots + 1 if self.sync_participants is None else self.sync_participants
+
+
+class Simulator:
+    """The plant, its robots and their sensors, advanced one control tick at a time.
+
+    Thread-safe where it must be: `on_command` may be called from Zenoh's threads while the
+    loop runs `sense` and `advance`.
+    """
+
+    def __init__(self, config: SimConfig, facility: Facility) -> None:
+        self.config = config
+        self.world = build_world(facility, config.robot_ids, config.g1_model)
+        self.data = mujoco.MjData(self.world.model)
+        rng = np.random.default_rng(config.seed)
+        self.locomotion = make_locomotion(config.locomotion, self.world, self.data, rng=rng)
+        self.camera = (RgbdCamera(self.world.model, self.world.index.robots, config.camera)
+                       if config.cameras else None)
+        self.tick = 0
+        self.stamp0 = 0.0
+        """Fleet time of tick 0: 0 under --sync, the Unix start time in real time."""
+        self._lock = threading.Lock()
+        self._commands: dict[str, tuple[VelocityCommand, float]] = {}
+
+    @property
+    def robot_ids(self) -> tuple[str, ...]:
+        return self.locomotion.robot_ids
+
+    @property
+    def sim_time(self) -> float:
+        """Simulated seconds since tick 0."""
+        return self.tick * self.config.dt
+
+    @property
+    def stamp(self) -> float:
+        """Fleet time of the current tick."""
+        return self.stamp0 + self.sim_time
+
+    def on_command(self, cmd: VelocityCommand) -> None:
+        """Keep a robot's latest command with the fleet time it arrived at."""
+        if cmd.robot_id not in self.robot_ids:
+            return
+        with self._lock:
+            self._commands[cmd.robot_id] = (cmd, self.stamp)
+
+    def sense(self) -> list[tuple[str, str, object]]:
+        """This tick's sensor messages as (robot_id, sensor kind, message)."""
+        stamp = self.stamp
+        out: list[tuple[str, str, object]] = []
+        for rid in self.robot_ids:
+            out.append((rid, "odom", odometry(rid, stamp, self.locomotion.state(rid))))
+        if self.camera is not None and self.tick % self.config.camera_every == 0:
+            for robot in self.world.index.robots:
+                out.append((robot.robot_id, "rgbd", self.camera.capture(self.data, robot, stamp)))
+        return out
+
+    def advance(self) -> None:
+        """Apply the latest commands (watchdog: stale ones count as zero) and step one tick."""
+        with self._lock:
+            commands = dict(self._commands)
+        now = self.stamp
+        for rid in self.robot_ids:
+            twist = (0.0, 0.0, 0.0)
+            if rid in commands:
+                cmd, received = commands[rid]
+                # A command stamped in the future (clock skew) ages from its arrival instead.
+                if now - min(cmd.stamp, received) <= self.config.command_timeout:
+                    twist = (cmd.twist.vx, cmd.twist.vy, cmd.twist.wz)
+            self.locomotion.command(rid, *twist)
+        self.locomotion.step(self.config.dt)
+        self.tick += 1
+
+    def stats(self) -> list[RobotSimStats]:
+        """Ground-truth per-robot counters."""
+        out = []
+        for rid in self.robot_ids:
+            s = self.locomotion.state(rid)
+            out.append(RobotSimStats(robot_id=rid, collisions=self.locomotion.collisions(rid),
+                                     distance=self.locomotion.distance(rid),
+                                     pose=Pose2D(x=s.x, y=s.y, yaw=s.yaw)))
+        return out
+
+    def close(self) -> None:
+        if self.camera is not None:
+            self.camera.close()
+
+
+class SimNode:
+    """The simulator's side of the wire: publishers and the command subscriber."""
+
+    def __init__(self, sim: Simulator, session: zenoh.Session, keys: Keys, lossless: bool) -> None:
+        """Declare publishers and the command subscriber.
+
+        Args:
+            sim: the simulator whose messages go out.
+            session: an open Zenoh session.
+            keys: key builders of the site.
+            lossless: block instead of dropping sensor data under congestion (sync runs
+                must see every frame to be reproducible).
+        """
+        self.sim = sim
+        self.keys = keys
+        self.drops = DropCounter()
+        self.published = 0
+        block = zenoh.CongestionControl.BLOCK
+        sensor_cc = block if lossless else zenoh.CongestionControl.DROP
+        self._pubs = {
+            (rid, kind): session.declare_publisher(keys.sensor(rid, kind), congestion_control=sensor_cc)
+            for rid in sim.robot_ids for kind in ("odom", "rgbd")
+        }
+        self._clock = session.declare_publisher(keys.clock, congestion_control=block)
+        self._status = session.declare_publisher(keys.sim_status, congestion_control=block)
+
+        def on_cmd(key: str, cmd: VelocityCommand) -> None:
+            if keys.robot_of(key) != cmd.robot_id:
+                log.warning("dropped VelocityCommand for %s on %s", cmd.robot_id, key)
+                self.drops.count += 1
+                return
+            sim.on_command(cmd)
+
+        self._cmd_sub = session.declare_subscriber(
+            keys.cmd_vel("*"), typed_handler(VelocityCommand, on_cmd, self.drops))
+
+    def publish_tick(self, sync: bool) -> None:
+        """Publish this tick's sensor data, then its ClockTick."""
+        for rid, kind, msg in self.sim.sense():
+            self._pubs[(rid, kind)].put(encode(msg))
+            self.published += 1
+        self._clock.put(encode(ClockTick(tick=self.sim.tick, stamp=self.sim.stamp, sync=sync)))
+        self.published += 1
+
+    def publish_status(self, rtf: float, finished: bool = False) -> None:
+        """Publish SimStatus for the current tick with the given real-time factor."""
+        status = SimStatus(stamp=self.sim.stamp, tick=self.sim.tick, real_time_factor=min(rtf, 1e6),
+                           robots=self.sim.stats(), finished=finished)
+        self._status.put(encode(status))
+
+    def close(self) -> None:
+        self._cmd_sub.undeclare()
+        for pub in (*self._pubs.values(), self._clock, self._status):
+            pub.undeclare()
+
+
+class _BarrierKeys(Keys):
+    """Keys for TickBarrier, which asks `sync_participant("")` for the key prefix of the
+    participant tokens; `Keys.sync_participant` rejects "" as an id (a bug in shared/)."""
+
+    def sync_participant(self, participant: str = "*") -> str:
+        if participant == "":
+            return f"{self.prefix}/sim/participant/"
+        return super().sync_participant(participant)
+
+
+def run_ticks(node: SimNode, ticks: int) -> None:
+    """Run `ticks` control ticks as fast as possible: no pacing, no sync wait (benchmarks)."""
+    for _ in range(ticks):
+        node.publish_tick(sync=False)
+        node.sim.advance()
+
+
+def run(config: SimConfig, transport: TransportConfig, stop: threading.Event) -> int:
+    """Run the simulator until the duration is reached or `stop` is set; returns the exit status."""
+    facility = load_facility(config.facility)
+    keys = Keys(config.site)
+    sim = Simulator(config, facility)
+    try:
+        with open_session(transport) as session:
+            node = SimNode(sim, session, keys, lossless=config.sync)
+            barrier = TickBarrier(session, _BarrierKeys(config.site)) if config.sync else None
+            try:
+                log.info("facility %s, robots %s, %s, cameras %s", facility.name,
+                         ",".join(sim.robot_ids), "sync" if config.sync else "real time",
+                         f"{config.camera.width}x{config.camera.height}" if config.cameras else "off")
+                if barrier is not None and not _wait_participants(barrier, config, stop):
+                    return EXIT_NO_PARTICIPANTS
+                _loop(sim, node, barrier, stop)
+                log.info("stopped at tick %d (t=%.2f s); bad messages dropped: %d",
+                         sim.tick, sim.sim_time, node.drops.count + (barrier.drops.count if barrier else 0))
+            finally:
+                if barrier is not None:
+                    barrier.close()
+                node.close()
+    finally:
+        sim.close()
+    return 0
+
+
+def _wait_participants(barrier: TickBarrier, config: SimConfig, stop: threading.Event) -> bool:
+    expected = config.participants
+    log.info("waiting up to %.0f s for %d sync participants", config.sync_join_timeout, expected)
+    deadline = time.monotonic() + config.sync_join_timeout
+    while not stop.is_set():
+        if barrier.wait_participants(expected, timeout=0.1):
+            log.info("sync participants: %s", ", ".join(sorted(barrier.participants)))
+            return True
+        if time.monotonic() > deadline:
+            print(f"fleet.sim: only {len(barrier.participants)} of {expected} sync participants "
+                  f"({sorted(barrier.participants)}) joined within {config.sync_join_timeout:.0f} s; "
+                  f"start the robot agents and the control center with --sync, or pass "
+                  f"--sync-participants", file=sys.stderr)
+            return False
+    return True  # stopped while waiting: the loop sees `stop` and ends at once
+
+
+def _loop(sim: Simulator, node: SimNode, barrier: TickBarrier | None, stop: threading.Event) -> None:
+    cfg = sim.config
+    sim.stamp0 = 0.0 if cfg.sync else time.time()
+    start = time.monotonic()
+    status_wall, status_sim = start, 0.0
+    total = cfg.total_ticks
+    while not stop.is_set():
+        node.publish_tick(sync=cfg.sync)
+        if sim.tick % cfg.status_every == 0:
+            now = time.monotonic()
+            rtf = (sim.sim_time - status_sim) / max(now - status_wall, 1e-9)
+            node.publish_status(rtf if sim.tick else 0.0)
+            status_wall, status_sim = now, sim.sim_time
+        if barrier is not None:
+            _wait_done(barrier, sim.tick, stop)
+        else:
+            stop.wait(max(0.0, start + (sim.tick + 1) * cfg.dt - time.monotonic()))
+        if stop.is_set():
+            return
+        sim.advance()
+        if total is not None and sim.tick >= total:
+            wall = time.monotonic() - start
+            node.publish_status(sim.sim_time / max(wall, 1e-9), finished=True)
+            log.info("finished %.2f simulated s in %.2f wall s (RTF %.2f)", sim.sim_time, wall,
+                     sim.sim_time / max(wall, 1e-9))
+            return
+
+
+def _wait_done(barrier: TickBarrier, tick: int, stop: threading.Event) -> None:
+    waited = 0.0
+    while not stop.is_set():
+        laggards = barrier.wait_done(tick, timeout=0.1)
+        if not laggards:
+            return
+        waited += 0.1
+        if waited >= 10.0:  # say who holds the run up, every 10 s
+            log.warning("tick %d: still waiting for %s", tick, ", ".join(sorted(laggards)))
+            waited = 0.0
+
+
+# ---------------------------------------------------------------- command line
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m fleet.sim", description=__doc__.splitlines()[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--facility", default="default", metavar="NAME|PATH",
+                   help="facility name in shared/facilities or path to a facility YAML file")
+    p.add_argument("--robots", type=int, default=3, metavar="N", help="number of G1 robots")
+    p.add_argument("--robot-prefix", default="g1_", help="robot ids are PREFIX0..PREFIX{N-1}")
+    p.add_argument("--seed", type=int, default=0, help="seed of every random choice")
+    p.add_argument("--duration", type=float, default=0.0, metavar="SIM_SECONDS",
+                   help="simulated seconds to run; 0 runs until SIGTERM/Ctrl-C")
+    p.add_argument("--sync", action="store_true",
+                   help="advance a tick only when every sync participant has reported it done")
+    p.add_argument("--sync-participants", type=int, default=None, metavar="K",
+                   help="participants to wait for before tick 0 (default: robots + 1)")
+    p.add_argument("--site", default=DEFAULT_SITE, help="site id in the key expressions")
+    p.add_argument("--control-rate", type=float, default=20.0, metavar="HZ", help="control ticks per second")
+    p.add_argument("--camera-rate", type=float, default=5.0, metavar="HZ", help="RGB-D frames per second")
+    p.add_argument("--camera-width", type=int, default=160, metavar="PX")
+    p.add_argument("--camera-height", type=int, default=120, metavar="PX")
+    p.add_argument("--jpeg-quality", type=int, default=80, metavar="Q", help="RGB JPEG quality 1..100")
+    p.add_argument("--no-cameras", action="store_true", help="do not render or publish RGB-D frames")
+    p.add_argument("--locomotion", choices=LOCOMOTION_BACKENDS, default="kinematic")
+    p.add_argument("--g1-model", default=None, metavar="PATH",
+                   help="a G1 MJCF file (default: the project's fleet/assets/g1.xml)")
+    add_transport_args(p)
+    return p
+
+
+def parse_args(argv: Sequence[str] | None = None) -> tuple[SimConfig, TransportConfig]:
+    """Parse and validate the command line; exits with a usage error on bad flags."""
+    p = build_parser()
+    a = p.parse_args(argv)
+    if not 1 <= a.robots <= MAX_ROBOTS:
+        p.error(f"--robots must be 1..{MAX_ROBOTS}, got {a.robots}")
+    try:
+        check_id(f"{a.robot_prefix}{a.robots - 1}", "robot id")
+        check_id(a.site, "--site")
+    except ValueError as exc:
+        p.error(str(exc))
+    if a.seed < 0:
+        p.error(f"--seed must be >= 0, got {a.seed}")
+    if not 0 < a.control_rate <= 1000 or not math.isfinite(a.control_rate):
+        p.error(f"--control-rate must be in (0, 1000] Hz, got {a.control_rate}")
+    if not 0 < a.camera_rate <= a.control_rate:
+        p.error(f"--camera-rate must be in (0, --control-rate={a.control_rate}] Hz, got {a.camera_rate}")
+    if not math.isfinite(a.duration) or a.duration < 0:
+        p.error(f"--duration must be >= 0 simulated seconds, got {a.duration}")
+    if 0 < a.duration < 1.0 / a.control_rate:
+        p.error(f"--duration {a.duration} is shorter than one tick ({1.0 / a.control_rate} s)")
+    if a.sync_participants is not None:
+        if not a.sync:
+            p.error("--sync-participants needs --sync")
+        if a.sync_participants < 0:
+            p.error(f"--sync-participants must be >= 0, got {a.sync_participants}")
+    if not (16 <= a.camera_width <= 1920 and 16 <= a.camera_height <= 1200):
+        p.error(f"--camera-width/--camera-height must be 16..1920 x 16..1200, "
+                f"got {a.camera_width}x{a.camera_height}")
+    if not 1 <= a.jpeg_quality <= 100:
+        p.error(f"--jpeg-quality must be 1..100, got {a.jpeg_quality}")
+    if a.g1_model is not None and not Path(a.g1_model).is_file():
+        p.error(f"--g1-model {a.g1_model}: no such file")
+    try:
+        load_facility(a.facility)
+    except FacilityError as exc:
+        p.error(f"--facility: {exc}")
+    try:
+        transport = transport_from_args(a)
+    except (ValueError, OSError) as exc:
+        p.error(str(exc))
+    config = SimConfig(
+        facility=a.facility, robots=a.robots, robot_prefix=a.robot_prefix, seed=a.seed,
+        duration=a.duration, sync=a.sync, sync_participants=a.sync_participants, site=a.site,
+        control_rate=a.control_rate, camera_rate=a.camera_rate, cameras=not a.no_cameras,
+        camera=CameraConfig(width=a.camera_width, height=a.camera_height, jpeg_quality=a.jpeg_quality),
+        locomotion=a.locomotion, g1_model=a.g1_model)
+    return config, transport
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of `python -m fleet.sim`; returns the exit status."""
+    logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
+    config, transport = parse_args(argv)
+    stop = threading.Event()
+
+    def on_signal(signum: int, _frame: object) -> None:
+        log.info("%s: stopping", signal.Signals(signum).name)
+        stop.set()
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    try:
+        return run(config, transport, stop)
+    except (ValueError, RuntimeError, mujoco.FatalError) as exc:  # bad model, no GL, ...
+        print(f"fleet.sim: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
