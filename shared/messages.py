@@ -16,8 +16,8 @@ ID_PATTERN = re.compile(r"^[A-Za-z0-9_\-]{1,48}$")
 
 MAX_PATH_POINTS = 512
 MAX_IMAGE_BYTES = 4 * 1024 * 1024
+MAX_RECENT_VISITS = 32
 
-RobotMode = str
 ROBOT_MODES = ("idle", "patrol", "dispatched", "charging", "fallen", "stopped")
 
 
@@ -149,8 +149,8 @@ class RobotState:
         task_id: the task being executed, "" when none.
         goal_checkpoint: the checkpoint being walked to, "" when none.
         path: the planned global path, world (x, y) points, at most MAX_PATH_POINTS.
-        visited: every checkpoint reached so far, in order, with its time (most recent last,
-            capped at MAX_PATH_POINTS).
+        visited: the most recent checkpoint visits, oldest first (at most MAX_RECENT_VISITS;
+            the full history travels as CheckpointVisit events).
         battery: state of charge, 0..1.
     """
 
@@ -162,7 +162,7 @@ class RobotState:
     task_id: str = bounded("", max_len=64)
     goal_checkpoint: str = bounded("", max_len=64)
     path: list[tuple[float, float]] = bounded(default_factory=list, max_len=MAX_PATH_POINTS)
-    visited: list[CheckpointVisit] = bounded(default_factory=list, max_len=MAX_PATH_POINTS)
+    visited: list[CheckpointVisit] = bounded(default_factory=list, max_len=MAX_RECENT_VISITS)
     battery: float = bounded(1.0, lo=0.0, hi=1.0)
 
     def __post_init__(self) -> None:

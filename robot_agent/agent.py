@@ -1,0 +1,248 @@
+"""The robot agent: wires the layers on one loop and one clock.
+
+It sees only what its sensors publish (odometry, RGB-D) and the control center's tasks, and
+acts only through velocity commands and messages. `python -m robot_agent --id g1_0 ...`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import threading
+from dataclasses import dataclass
+
+import numpy as np
+import zenoh
+
+from robot_agent.action.locomotion import make_locomotion
+from robot_agent.decision.patrol import Patrol
+from robot_agent.perception.depth import DepthDecodeError, obstacle_points
+from robot_agent.planning.mppi import MPPI, MPPIConfig
+from robot_agent.planning.navigator import Navigator
+from robot_agent.planning.obstacle_layer import ObstacleLayer
+from robot_agent.planning.occupancy import OccupancyGrid
+from shared.clock import Clock, RealtimeClock, SyncClock
+from shared.facility import Facility, FacilityError, load_facility
+from shared.g1 import G1_BODY_RADIUS, G1_MAX_LATERAL_SPEED, G1_MAX_YAW_RATE, G1_PATROL_SPEED
+from shared.keys import Keys
+from shared.messages import (
+    MAX_PATH_POINTS, MAX_RECENT_VISITS, CheckpointVisit, Odometry, PatrolTask, Pose2D, RgbdFrame,
+    RobotState, check_id,
+)
+from shared.transport import DropCounter, add_transport_args, open_session, put, transport_from_args, typed_handler
+
+log = logging.getLogger("robot_agent")
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """Settings of one robot agent.
+
+    Attributes:
+        robot_id: this robot's id, as in its keys.
+        facility: facility name or YAML path (the agent's map).
+        site: Zenoh site id.
+        seed: seed for everything random (MPPI's sampling).
+        sync: follow the simulator's ticks instead of the wall clock.
+        control_rate: control loop rate, Hz.
+        state_rate: RobotState publishing rate, Hz.
+        grid_resolution: planning grid cell size, metres.
+        inflation_margin: clearance kept beyond the body radius by the global planner, metres.
+        locomotion: locomotion backend name.
+    """
+
+    robot_id: str
+    facility: str = "default"
+    site: str = "default"
+    seed: int = 0
+    sync: bool = False
+    control_rate: float = 20.0
+    state_rate: float = 10.0
+    grid_resolution: float = 0.1
+    inflation_margin: float = 0.15
+    locomotion: str = "kinematic"
+
+    @property
+    def period(self) -> float:
+        return 1.0 / self.control_rate
+
+
+class _Inbox:
+    """The latest sensor data and tasks, filled by Zenoh callbacks, drained by the loop."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self.odom: Odometry | None = None
+        self.frame: RgbdFrame | None = None
+        self.task: PatrolTask | None = None
+
+    def put(self, attr: str, value: object) -> None:
+        with self._lock:
+            setattr(self, attr, value)
+
+    def take(self) -> tuple[Odometry | None, RgbdFrame | None, PatrolTask | None]:
+        with self._lock:
+            frame, task = self.frame, self.task
+            self.frame = self.task = None
+            return self.odom, frame, task
+
+
+class Agent:
+    """One robot's stack: perception of depth, patrol decisions, planning, locomotion."""
+
+    def __init__(self, config: AgentConfig, facility: Facility, session: zenoh.Session) -> None:
+        self.config = config
+        self.facility = facility
+        self.keys = keys = Keys(config.site)
+        self._session = session
+        static = OccupancyGrid.from_polygons(*facility.bounds, facility.obstacle_footprints(),
+                                             config.grid_resolution)
+        self.layer = ObstacleLayer(static, G1_BODY_RADIUS + config.inflation_margin)
+        mppi = MPPI(MPPIConfig(seed=config.seed, model_dt=config.period, vx_max=G1_PATROL_SPEED,
+                               vy_max=min(0.4, G1_MAX_LATERAL_SPEED), wz_max=min(1.0, G1_MAX_YAW_RATE),
+                               robot_radius=G1_BODY_RADIUS))
+        self.navigator = Navigator(self.layer, mppi)
+        self.patrol = Patrol(facility)
+        self.locomotion = make_locomotion(config.locomotion, session, keys, config.robot_id)
+        self.visits: list[CheckpointVisit] = []
+        self.drops = DropCounter()
+        self._inbox = inbox = _Inbox()
+        self._last_frame_stamp = -1.0
+        self._state_every = max(1, round(config.control_rate / config.state_rate))
+        rid = config.robot_id
+        self._subs = [
+            session.declare_subscriber(keys.sensor(rid, "odom"), typed_handler(
+                Odometry, lambda _k, m: inbox.put("odom", m), self.drops)),
+            session.declare_subscriber(keys.sensor(rid, "rgbd"), typed_handler(
+                RgbdFrame, lambda _k, m: inbox.put("frame", m), self.drops)),
+            session.declare_subscriber(keys.task(rid), typed_handler(
+                PatrolTask, lambda _k, m: inbox.put("task", m), self.drops)),
+        ]
+        self._token = session.liveliness().declare_token(keys.alive(rid))
+
+    def step(self, tick: int, now: float) -> None:
+        """One control period at fleet time `now`."""
+        odom, frame, task = self._inbox.take()
+        if task is not None and task.robot_id == self.config.robot_id and task.task_id != self.patrol.task_id:
+            unknown = self.patrol.assign(task, now)
+            if unknown:
+                log.warning("task %s names unknown checkpoints %s; skipping them", task.task_id, unknown)
+            self.navigator.clear_goal()
+        if odom is None:
+            return  # no pose yet: nothing to plan from
+        pose = (odom.pose.x, odom.pose.y, odom.pose.yaw)
+        if frame is not None and frame.stamp > self._last_frame_stamp:
+            self._last_frame_stamp = frame.stamp
+            self._sense(frame, now, pose)
+        self._patrol(pose, (odom.twist.vx, odom.twist.vy, odom.twist.wz), now)
+        if tick % self._state_every == 0:
+            self._publish_state(odom, now)
+
+    def _sense(self, frame: RgbdFrame, now: float, pose: tuple[float, float, float]) -> None:
+        try:
+            points = obstacle_points(frame)
+        except DepthDecodeError as exc:
+            self.drops.drop(self.keys.sensor(self.config.robot_id, "rgbd"), exc)
+            return
+        changed = self.layer.update(points, now, exclude_xy=pose[:2])
+        self.navigator.map_changed(changed)
+
+    def _patrol(self, pose: tuple[float, float, float], velocity: tuple[float, float, float],
+                now: float) -> None:
+        patrol = self.patrol
+        if patrol.goal is None:
+            self.locomotion.command(0.0, 0.0, 0.0, now)
+            return
+        if patrol.reached(pose[0], pose[1]):
+            visit = CheckpointVisit(robot_id=self.config.robot_id, checkpoint_id=patrol.goal.id, stamp=now)
+            self.visits = [*self.visits[-(MAX_RECENT_VISITS - 1):], visit]
+            put(self._session, self.keys.checkpoint(self.config.robot_id), visit)
+            patrol.advance(now)
+            self.navigator.clear_goal()
+        elif patrol.overdue(now):
+            log.warning("giving up on checkpoint %s for now", patrol.goal.id)
+            patrol.advance(now)
+            self.navigator.clear_goal()
+        if self.navigator.goal is None:
+            self.navigator.set_goal(patrol.goal.position, pose[:2])
+        command = self.navigator.step(pose, velocity)
+        self.locomotion.command(*(command or (0.0, 0.0, 0.0)), now)
+
+    def _publish_state(self, odom: Odometry, now: float) -> None:
+        path = self.navigator.path_xy
+        if len(path) > MAX_PATH_POINTS:
+            path = path[np.linspace(0, len(path) - 1, MAX_PATH_POINTS).astype(int)]
+        goal = self.patrol.goal
+        put(self._session, self.keys.state(self.config.robot_id), RobotState(
+            robot_id=self.config.robot_id, stamp=now,
+            pose=Pose2D(x=odom.pose.x, y=odom.pose.y, yaw=odom.pose.yaw),
+            twist=self.locomotion.last, mode="patrol" if goal else "idle",
+            task_id=self.patrol.task_id, goal_checkpoint=goal.id if goal else "",
+            path=[(round(float(x), 2), round(float(y), 2)) for x, y in path],
+            visited=self.visits,
+        ))
+
+    def close(self) -> None:
+        self.locomotion.command(0.0, 0.0, 0.0, 0.0)
+        self._token.undeclare()
+        for sub in self._subs:
+            sub.undeclare()
+
+
+def run(agent: Agent, clock: Clock, stop: threading.Event) -> None:
+    """The agent's loop: one step per tick until `stop`."""
+    while not stop.is_set():
+        tick = clock.wait_tick(0.5)
+        if tick is None:
+            continue
+        agent.step(tick.tick, tick.stamp)
+        clock.tick_done(tick.tick)
+
+
+def parse_args(argv: list[str] | None = None) -> tuple[AgentConfig, argparse.Namespace]:
+    p = argparse.ArgumentParser(prog="python -m robot_agent", description="One G1 robot agent.")
+    p.add_argument("--id", required=True, help="robot id, e.g. g1_0")
+    p.add_argument("--facility", default="default", help="facility name or YAML path")
+    p.add_argument("--site", default="default")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--sync", action="store_true", help="follow the simulator's ticks")
+    p.add_argument("--control-rate", type=float, default=20.0, help="Hz")
+    p.add_argument("--locomotion", choices=("kinematic",), default="kinematic")
+    add_transport_args(p)
+    args = p.parse_args(argv)
+    try:
+        check_id(args.id, "--id")
+        Keys(args.site)
+    except ValueError as exc:
+        p.error(str(exc))
+    if not 1.0 <= args.control_rate <= 200.0:
+        p.error("--control-rate must be within 1..200 Hz")
+    return AgentConfig(robot_id=args.id, facility=args.facility, site=args.site, seed=args.seed,
+                       sync=args.sync, control_rate=args.control_rate, locomotion=args.locomotion), args
+
+
+def main(argv: list[str] | None = None) -> int:
+    config, args = parse_args(argv)
+    logging.basicConfig(level=logging.INFO,
+                        format=f"%(asctime)s {config.robot_id} %(levelname)s %(message)s")
+    try:
+        facility = load_facility(config.facility)
+        transport = transport_from_args(args)
+    except (FacilityError, ValueError, OSError) as exc:
+        log.error("%s", exc)
+        return 2
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    with open_session(transport) as session:
+        agent = Agent(config, facility, session)
+        clock: Clock = (SyncClock(session, agent.keys, config.robot_id) if config.sync
+                        else RealtimeClock(config.period))
+        log.info("agent %s up (%s)", config.robot_id, "sync" if config.sync else "real time")
+        try:
+            run(agent, clock, stop)
+        finally:
+            clock.close()
+            agent.close()
+    return 0

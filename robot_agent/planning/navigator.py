@@ -1,0 +1,86 @@
+"""Goes to a goal: D* Lite over the layered map for the route, MPPI for the velocity (L5)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import numpy as np
+import numpy.typing as npt
+
+from robot_agent.planning.dstar_lite import DStarLite
+from robot_agent.planning.mppi import MPPI
+from robot_agent.planning.obstacle_layer import ObstacleLayer
+
+Cell = tuple[int, int]
+Twist = tuple[float, float, float]
+
+
+class Navigator:
+    """Holds one D* Lite search per goal and replans it incrementally as the map changes."""
+
+    def __init__(self, layer: ObstacleLayer, mppi: MPPI, lookahead_m: float = 4.0) -> None:
+        """Args:
+            layer: the map the planners use.
+            mppi: the local planner.
+            lookahead_m: how much of the global path MPPI follows at once, metres.
+        """
+        self.layer = layer
+        self.mppi = mppi
+        self.lookahead_m = lookahead_m
+        self.goal: tuple[float, float] | None = None
+        self._dstar: DStarLite | None = None
+        self.path_xy: npt.NDArray[np.float64] = np.zeros((0, 2))
+
+    def set_goal(self, goal_xy: tuple[float, float], pose_xy: tuple[float, float]) -> None:
+        """Start a new search towards `goal_xy` from the robot's position."""
+        grid = self.layer.static
+        self.goal = goal_xy
+        self._dstar = DStarLite(self.layer.inflated, self._free_cell(pose_xy),
+                                self._free_cell(goal_xy), grid.resolution)
+        self.mppi.reset()
+
+    def clear_goal(self) -> None:
+        self.goal, self._dstar = None, None
+        self.path_xy = np.zeros((0, 2))
+
+    def map_changed(self, changed: Mapping[Cell, bool]) -> None:
+        """Tell the search which inflated cells the obstacle layer changed."""
+        if self._dstar is not None and changed:
+            self._dstar.update_cells(changed)
+
+    def step(self, pose: tuple[float, float, float], velocity: Twist) -> Twist | None:
+        """One control period: the velocity command, or None when no route exists now."""
+        if self._dstar is None or self.goal is None:
+            return None
+        self._dstar.update_start(self._free_cell(pose[:2]))
+        if not math.isfinite(self._dstar.path_cost()):
+            self.path_xy = np.zeros((0, 2))
+            return None
+        cells = self._dstar.path()
+        self.path_xy = self.layer.static.cells_to_world(cells)
+        self.path_xy[-1] = self.goal  # the exact goal, not its cell centre
+        steps = max(2, int(self.lookahead_m / self.layer.static.resolution))
+        command, _ = self.mppi.compute(pose, velocity, self.path_xy[:steps], self.goal, self.layer.local)
+        return command
+
+    def _free_cell(self, xy: tuple[float, float]) -> Cell:
+        """The cell under `xy`, or the nearest cell free in the inflated map.
+
+        The robot may stand inside the inflation band (close to a wall, or beside another
+        robot just sensed); a search from an occupied cell would find no route.
+        """
+        grid = self.layer.static
+        row, col = grid.world_to_cell(*xy)
+        rows, cols = grid.shape
+        row, col = min(max(row, 0), rows - 1), min(max(col, 0), cols - 1)
+        occupied = self.layer.inflated
+        if not occupied[row, col]:
+            return row, col
+        r0, r1, c0, c1 = max(row - 15, 0), min(row + 16, rows), max(col - 15, 0), min(col + 16, cols)
+        free = np.argwhere(~occupied[r0:r1, c0:c1])
+        if len(free) == 0:
+            return row, col
+        d = np.hypot(free[:, 0] + r0 - row, free[:, 1] + c0 - col)
+        r, c = free[int(np.argmin(d))]
+        return int(r + r0), int(c + c0)

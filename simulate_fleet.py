@@ -1,0 +1,199 @@
+"""Launch the whole fleet on one machine: router, simulator, N robot agents, control center.
+
+Each runs as its own process, all talking over Zenoh through the router, exactly as they
+would across machines. Ctrl-C, SIGTERM, `--duration` or a child's crash stops every child
+within 5 s; a crash is named and makes the exit code non-zero.
+
+    python simulate_fleet.py                      # 3 robots, web map at http://127.0.0.1:8080
+    python simulate_fleet.py --headless --robots 2 --duration 60 --sync --seed 1 --report run.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from shared.facility import FacilityError, load_facility
+from shared.keys import Keys
+from shared.report import RunRecorder
+from shared.transport import TransportConfig, open_session
+
+SCENARIOS = ("patrol",)
+LOCOMOTION = ("kinematic",)
+STOP_GRACE_S = 4.0
+"""SIGTERM-to-SIGKILL grace per child; all children are signalled at once, so the whole
+fleet is down well within the 5 s the command-line contract promises."""
+
+
+@dataclass(frozen=True)
+class Child:
+    """A process of the fleet."""
+
+    name: str
+    argv: list[str]
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--facility", default="default", help="facility name or YAML path")
+    p.add_argument("--robots", type=int, default=3, help="number of G1 robots (1-20)")
+    p.add_argument("--scenario", choices=SCENARIOS, default="patrol")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--duration", type=float, default=0.0,
+                   help="simulated seconds to run; 0 runs until Ctrl-C")
+    p.add_argument("--headless", action="store_true", help="no web map")
+    p.add_argument("--ui-port", type=int, default=8080)
+    p.add_argument("--sync", action="store_true",
+                   help="lock-step simulation: reproducible from the seed, as fast as the machine allows")
+    p.add_argument("--report", type=Path, default=None, metavar="PATH.json")
+    p.add_argument("--locomotion", choices=LOCOMOTION, default="kinematic")
+    p.add_argument("--listen", default=None, metavar="ENDPOINT",
+                   help="router endpoint, e.g. tcp/127.0.0.1:7447 (default: a free loopback port)")
+    p.add_argument("--site", default="default")
+    p.add_argument("--no-cameras", action="store_true", help="simulate without rendering cameras")
+    args = p.parse_args(argv)
+    if not 1 <= args.robots <= 20:
+        p.error("--robots must be between 1 and 20")
+    if args.duration < 0:
+        p.error("--duration must be >= 0")
+    if not 1 <= args.ui_port <= 65535:
+        p.error("--ui-port must be a TCP port")
+    try:
+        facility = load_facility(args.facility)
+        Keys(args.site)
+        if args.listen:
+            TransportConfig(mode="router", listen=(args.listen,))
+    except (FacilityError, ValueError) as exc:
+        p.error(str(exc))
+    if args.robots > len(facility.docks):
+        p.error(f"--robots {args.robots}: facility {facility.name!r} has {len(facility.docks)} docks")
+    return args
+
+
+def free_endpoint() -> str:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+def children(args: argparse.Namespace, endpoint: str) -> list[Child]:
+    common = ["--mode", "client", "--connect", endpoint, "--site", args.site]
+    sync = ["--sync"] if args.sync else []
+    robot_ids = [f"g1_{i}" for i in range(args.robots)]
+    center = ["-m", "control_center", "run", *common, "--facility", args.facility,
+              "--ui-port", str(args.ui_port), "--seed", str(args.seed), *sync]
+    if args.headless:
+        center.append("--headless")
+    sim = ["-m", "fleet.sim", *common, "--facility", args.facility, "--robots", str(args.robots),
+           "--seed", str(args.seed), "--duration", str(args.duration),
+           "--locomotion", args.locomotion, *sync]
+    if args.no_cameras:
+        sim.append("--no-cameras")
+    agents = [Child(rid, ["-m", "robot_agent", "--id", rid, *common, "--facility", args.facility,
+                          "--seed", str(args.seed + i), *sync])
+              for i, rid in enumerate(robot_ids)]
+    return [Child("control_center", center), *agents, Child("fleet.sim", sim)]
+
+
+def start(child: Child) -> subprocess.Popen:
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    env.setdefault("MUJOCO_GL", "egl")
+    return subprocess.Popen([sys.executable, *child.argv], cwd=Path(__file__).parent, env=env)
+
+
+def stop_all(procs: dict[str, subprocess.Popen]) -> None:
+    """SIGTERM every child at once, SIGKILL whoever is still there after the grace period."""
+    for proc in procs.values():
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+    deadline = time.monotonic() + STOP_GRACE_S
+    for proc in procs.values():
+        try:
+            proc.wait(max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def wait_router(endpoint: str, proc: subprocess.Popen, timeout: float = 20.0) -> None:
+    host, port = endpoint.split("/", 1)[1].rsplit(":", 1)
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and proc.poll() is None:
+        try:
+            socket.create_connection((host.strip("[]"), int(port)), 0.2).close()
+            return
+        except OSError:
+            time.sleep(0.05)
+    raise RuntimeError(f"zenoh router did not come up on {endpoint}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    endpoint = args.listen or free_endpoint()
+    stop = threading.Event()
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+
+    procs: dict[str, subprocess.Popen] = {}
+    crashed: list[str] = []
+    started = time.monotonic()
+    recorder = session = None
+    try:
+        procs["router"] = start(Child("router", ["-m", "shared.router", "--listen", endpoint]))
+        wait_router(endpoint, procs["router"])
+        print(f"zenoh router: {endpoint}", flush=True)
+        # The recorder subscribes before anything else starts, so the report misses nothing.
+        session = open_session(TransportConfig(mode="client", connect=(endpoint,)))
+        recorder = RunRecorder(session, Keys(args.site))
+        for child in children(args, endpoint):
+            procs[child.name] = start(child)
+        if not args.headless:
+            print(f"control center map: http://127.0.0.1:{args.ui_port}", flush=True)
+        while not stop.is_set() and not recorder.finished.is_set():
+            exited = {name: p.returncode for name, p in procs.items() if p.poll() is not None}
+            if exited == {"fleet.sim": 0}:  # the simulator ends a run with a duration
+                recorder.finished.wait(2.0)
+                break
+            if exited:
+                crashed = sorted(exited)
+                break
+            stop.wait(0.1)
+    except RuntimeError as exc:
+        print(f"simulate_fleet: {exc}", file=sys.stderr)
+        crashed = crashed or ["router"]
+    finally:
+        stop_all(procs)
+        for name in crashed:
+            print(f"simulate_fleet: {name} exited unexpectedly with code {procs[name].returncode}",
+                  file=sys.stderr)
+        if recorder is not None:
+            report = recorder.report({
+                "facility": load_facility(args.facility).name, "scenario": args.scenario,
+                "seed": args.seed, "sync": args.sync, "duration": args.duration,
+                "robot_count": args.robots, "locomotion": args.locomotion,
+                "crashed": crashed,
+            })
+            recorder.close()
+            wall = time.monotonic() - started
+            print(f"simulate_fleet: {report['sim_time']:.1f} s simulated in {wall:.1f} s wall, "
+                  f"{sum(len(r['checkpoints_visited']) for r in report['robots'])} checkpoint visits, "
+                  f"{report['collisions']} collisions", flush=True)
+            if args.report:
+                args.report.parent.mkdir(parents=True, exist_ok=True)
+                args.report.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+        if session is not None:
+            session.close()
+    return 1 if crashed else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
