@@ -299,9 +299,11 @@ def run(config: SimConfig, transport: TransportConfig, stop: threading.Event) ->
             node = SimNode(sim, session, keys, lossless=config.sync)
             barrier = TickBarrier(session, _BarrierKeys(config.site)) if config.sync else None
             try:
-                log.info("facility %s, robots %s, %s, cameras %s", facility.name,
+                cameras = (f"{config.camera.width}x{config.camera.height} at "
+                           f"{config.control_rate / config.camera_every:g} Hz" if config.cameras else "off")
+                log.info("facility %s, robots %s, %s at %g Hz, cameras %s", facility.name,
                          ",".join(sim.robot_ids), "sync" if config.sync else "real time",
-                         f"{config.camera.width}x{config.camera.height}" if config.cameras else "off")
+                         config.control_rate, cameras)
                 if barrier is not None and not _wait_participants(barrier, config, stop):
                     return EXIT_NO_PARTICIPANTS
                 _loop(sim, node, barrier, stop)

@@ -5,12 +5,13 @@ from __future__ import annotations
 import queue
 import signal
 import subprocess
+import threading
 
 import cv2
 import numpy as np
 import pytest
 
-from fleet.sim import SimConfig, Simulator, parse_args
+from fleet.sim import EXIT_NO_PARTICIPANTS, SimConfig, Simulator, parse_args, run
 from shared.codec import encode
 from shared.facility import load_facility
 from shared.keys import Keys
@@ -122,6 +123,12 @@ def test_watchdog_zeroes_commands_older_than_half_a_second() -> None:
     assert max(v for v, _ in speeds) == pytest.approx(0.55)
     assert speeds[-1] == (0.0, 0.0)
     assert speeds[10][0] == speeds[10][1] == pytest.approx(0.55)
+
+
+def test_sync_gives_up_when_participants_do_not_join(capsys) -> None:
+    config = SimConfig(robots=1, cameras=False, sync=True, sync_join_timeout=0.3)
+    assert run(config, TransportConfig(), threading.Event()) == EXIT_NO_PARTICIPANTS
+    assert "only 0 of 2 sync participants" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("argv, message", [
