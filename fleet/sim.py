@@ -272,16 +272,6 @@ class SimNode:
             pub.undeclare()
 
 
-class _BarrierKeys(Keys):
-    """Keys for TickBarrier, which asks `sync_participant("")` for the key prefix of the
-    participant tokens; `Keys.sync_participant` rejects "" as an id (a bug in shared/)."""
-
-    def sync_participant(self, participant: str = "*") -> str:
-        if participant == "":
-            return f"{self.prefix}/sim/participant/"
-        return super().sync_participant(participant)
-
-
 def run_ticks(node: SimNode, ticks: int) -> None:
     """Run `ticks` control ticks as fast as possible: no pacing, no sync wait (benchmarks)."""
     for _ in range(ticks):
@@ -297,7 +287,7 @@ def run(config: SimConfig, transport: TransportConfig, stop: threading.Event) ->
     try:
         with open_session(transport) as session:
             node = SimNode(sim, session, keys, lossless=config.sync)
-            barrier = TickBarrier(session, _BarrierKeys(config.site)) if config.sync else None
+            barrier = TickBarrier(session, keys) if config.sync else None
             try:
                 cameras = (f"{config.camera.width}x{config.camera.height} at "
                            f"{config.control_rate / config.camera_every:g} Hz" if config.cameras else "off")

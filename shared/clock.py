@@ -100,8 +100,7 @@ class TickBarrier:
         self._participants: set[str] = set()
         self._done: dict[str, int] = {}
         self.drops = DropCounter()
-        prefix_len = len(keys.sync_participant(""))
-        self._prefix_len = prefix_len
+        prefix_len = len(keys.sync_participant("*")) - 1
 
         def on_token(sample: zenoh.Sample) -> None:
             name = str(sample.key_expr)[prefix_len:]
@@ -140,8 +139,13 @@ class TickBarrier:
         A participant that disappears stops being waited for, so a crashed agent cannot
         freeze the simulation.
         """
+        with self._cond:
+            # Only those present when the tick went out were sent it; a late joiner starts
+            # with the next tick.
+            expected = set(self._participants)
+
         def laggards() -> set[str]:
-            return {p for p in self._participants if self._done.get(p, -1) < tick}
+            return {p for p in expected & self._participants if self._done.get(p, -1) < tick}
 
         with self._cond:
             self._cond.wait_for(lambda: not laggards(), timeout)
