@@ -1,0 +1,188 @@
+"""The control center: registry, patrol planning and the web map on one loop and one clock.
+
+Each tick: take in what arrived (`FleetRegistry.update`), re-split the patrol if the set of
+live robots changed, re-send any task a robot does not report running (once per fleet second
+at most, so a lost message heals), hand the web map a snapshot, and in sync mode report the
+tick done.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import secrets
+import threading
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import zenoh
+
+from control_center.patrol import PatrolPlanner
+from control_center.registry import STATE_TIMEOUT, FleetRegistry
+from control_center.snapshot import FleetSnapshot, RobotView
+from shared.clock import Clock, RealtimeClock, SyncClock
+from shared.facility import Facility, load_facility
+from shared.keys import CONTROL_CENTER, DEFAULT_SITE, Keys
+from shared.messages import PatrolTask, check_id
+from shared.transport import TransportConfig, open_session, put
+
+if TYPE_CHECKING:
+    from control_center.webmap import WebMap
+
+log = logging.getLogger(__name__)
+
+TASK_RESEND_PERIOD = 1.0
+"""Fleet seconds between re-sends of a task a robot does not report running."""
+REALTIME_TICK = 0.1
+"""Seconds between ticks without --sync (10 Hz)."""
+
+
+@dataclass(frozen=True)
+class CenterConfig:
+    """How to run the control center.
+
+    Attributes:
+        facility: facility name or YAML path.
+        site: site id, the key-expression chunk after `safeguard/`.
+        transport: how to join the Zenoh network.
+        sync: follow the simulator's ticks and report each done, as participant
+            `control_center`; otherwise tick on the wall clock at 10 Hz.
+        seed: fixes the patrol planner's search (and task ids under sync).
+        headless: no web map.
+        ui_host: interface the web map serves on.
+        ui_port: TCP port the web map serves on.
+    """
+
+    facility: str = "default"
+    site: str = DEFAULT_SITE
+    transport: TransportConfig = field(default_factory=TransportConfig)
+    sync: bool = False
+    seed: int = 0
+    headless: bool = False
+    ui_host: str = "127.0.0.1"
+    ui_port: int = 8080
+
+
+class ControlCenter:
+    """The control center process's state; use as a context manager.
+
+    Args:
+        config: how to run.
+        facility: the plant, if already loaded; else loaded from `config.facility`.
+    """
+
+    def __init__(self, config: CenterConfig, facility: Facility | None = None) -> None:
+        self.config = config
+        self.facility = facility or load_facility(config.facility)
+        self.keys = Keys(config.site)
+        self.planner = PatrolPlanner(self.facility, seed=config.seed)
+        self.session: zenoh.Session = open_session(config.transport)
+        try:
+            self.registry = FleetRegistry(self.keys, state_timeout=None if config.sync else STATE_TIMEOUT)
+            self.registry.attach(self.session)
+            self.clock: Clock = (SyncClock(self.session, self.keys, CONTROL_CENTER) if config.sync
+                                 else RealtimeClock(REALTIME_TICK))
+            self.webmap: WebMap | None = None if config.headless else _open_webmap(self.facility, config)
+        except BaseException:
+            self.session.close()  # its declarations go with it
+            raise
+        # Task ids must differ from a previous control center's, or a robot still running an
+        # old task with the same id would ignore the new one; sync runs stay reproducible.
+        self._run_tag = f"{config.seed & 0xFFFF:04x}" if config.sync else secrets.token_hex(2)
+        self._epoch = 0
+        self._tasks: dict[str, PatrolTask] = {}
+        self._sent_at: dict[str, float] = {}
+
+    def __enter__(self) -> ControlCenter:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+    @property
+    def tasks(self) -> dict[str, PatrolTask]:
+        """The current assignment, robot id -> task."""
+        return dict(self._tasks)
+
+    def run(self, stop: threading.Event) -> None:
+        """Tick until `stop` is set."""
+        while not stop.is_set():
+            tick = self.clock.wait_tick(timeout=0.2)
+            if tick is None:
+                continue
+            self.step(tick.stamp)
+            self.clock.tick_done(tick.tick)
+
+    def step(self, now: float) -> None:
+        """One tick of work at fleet time `now`."""
+        update = self.registry.update(now)
+        for v in update.visits:
+            log.debug("%s visited %s at %.1f", v.robot_id, v.checkpoint_id, v.stamp)
+        if update.membership_changed:
+            self._replan(now)
+        self._heal(now)
+        if self.webmap is not None:
+            self.webmap.show(self._snapshot(now))
+
+    def _replan(self, now: float) -> None:
+        live = self.registry.live
+        poses = {}
+        for r in live:
+            pose = self.registry.record(r).state.pose
+            poses[r] = (pose.x, pose.y)
+        plan = self.planner.plan(poses)
+        self._epoch += 1
+        self._tasks = {
+            r: PatrolTask(robot_id=r, task_id=self._task_id(r), checkpoints=list(plan.loops[r]), stamp=now)
+            for r in live
+        }
+        self._sent_at = {}
+        log.info("patrol epoch %d for %d robots, longest loop %.1f m: %s", self._epoch, len(live),
+                 plan.longest, {r: f"{len(plan.loops[r])} cps, {plan.lengths[r]:.1f} m" for r in live})
+
+    def _task_id(self, robot_id: str) -> str:
+        # Epoch before robot id: truncation to the id limit can only cut the robot id.
+        task_id = f"patrol-{self._run_tag}-{self._epoch}-{robot_id}"[:48]
+        check_id(task_id, "task_id")
+        return task_id
+
+    def _heal(self, now: float) -> None:
+        for r, task in self._tasks.items():
+            state = self.registry.record(r).state
+            if state is not None and state.task_id == task.task_id:
+                continue
+            sent = self._sent_at.get(r)
+            if sent is None or now - sent >= TASK_RESEND_PERIOD:
+                put(self.session, self.keys.task(r), task)
+                self._sent_at[r] = now
+
+    def _snapshot(self, now: float) -> FleetSnapshot:
+        views = []
+        for r in self.registry.live:
+            rec = self.registry.record(r)
+            task = self._tasks.get(r)
+            views.append(RobotView(rec.state, task.task_id if task else "", rec.last_seen))
+        visits = {cp: v.stamp for cp, v in self.registry.last_visits.items()}
+        return FleetSnapshot(now, self.config.sync, tuple(views), visits)
+
+    def close(self) -> None:
+        """Stop the web map, undeclare everything and close the session."""
+        if self.webmap is not None:
+            self.webmap.close()
+        self.clock.close()
+        self.registry.close()
+        self.session.close()
+
+
+def _open_webmap(facility: Facility, config: CenterConfig) -> WebMap:
+    # Imported here so that a headless control center never loads viser (about 20 MB).
+    from control_center.webmap import WebMap
+
+    return WebMap(facility, host=config.ui_host, port=config.ui_port)
+
+
+def with_default_listen(transport: TransportConfig) -> TransportConfig:
+    """A router with no endpoints given listens on tcp/127.0.0.1:7447: the fleet's router."""
+    if transport.mode == "router" and not transport.connect and not transport.listen:
+        return dataclasses.replace(transport, listen=("tcp/127.0.0.1:7447",))
+    return transport

@@ -1,0 +1,40 @@
+"""What the control center shows its operators at one moment: the web map's input."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+from shared.messages import RobotState
+
+
+@dataclass(frozen=True)
+class RobotView:
+    """One live robot as the map shows it.
+
+    Attributes:
+        state: its latest RobotState.
+        assigned_task: the task id the control center assigned it, "" when none.
+        last_seen: fleet time its latest state was taken in.
+    """
+
+    state: RobotState
+    assigned_task: str = ""
+    last_seen: float = 0.0
+
+
+@dataclass(frozen=True)
+class FleetSnapshot:
+    """What the map shows at one moment.
+
+    Attributes:
+        stamp: fleet time.
+        sim_time: True when `stamp` is simulation seconds, False when it is Unix time.
+        robots: live robots, sorted by id.
+        last_visits: checkpoint id -> fleet time of its latest visit.
+    """
+
+    stamp: float
+    sim_time: bool = False
+    robots: tuple[RobotView, ...] = ()
+    last_visits: Mapping[str, float] = field(default_factory=dict)

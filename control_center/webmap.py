@@ -1,0 +1,258 @@
+"""The operator's web map: the plant, the robots, their paths and the patrol's progress.
+
+The control center's loop hands the map a `FleetSnapshot` each tick (`WebMap.show`, which only
+swaps a reference); a render thread wakes at most `max_rate` times a second and pushes to viser
+only the scene nodes whose content changed. Viser serves the page and the websocket on its own
+threads, so a slow browser never slows the tick loop.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import logging
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import viser
+
+from control_center.floorplan import (
+    CheckpointMarker,
+    Rgb,
+    add_floor_plan,
+    legend_html,
+    yaw_to_wxyz,
+)
+from control_center.snapshot import FleetSnapshot, RobotView
+from shared.facility import Facility
+
+log = logging.getLogger(__name__)
+
+ROBOT_COLOURS: tuple[Rgb, ...] = (
+    (0, 200, 255), (255, 64, 129), (118, 255, 3), (255, 214, 0), (213, 0, 249),
+    (255, 145, 0), (29, 233, 182), (255, 255, 255),
+)
+UNVISITED: Rgb = (110, 116, 126)
+VISITED: Rgb = (34, 197, 94)
+VISIT_FADE = 180.0
+"""Fleet seconds over which a visited checkpoint fades from green back to grey."""
+_FADE_STEPS = 12  # colour quantisation: a marker is re-sent at most this often per fade
+ROBOT_HEIGHT = 1.32
+PANEL_WIDTH = 560
+PATH_RATE = 2.0
+"""Most path updates per robot per second."""
+ROBOT_RADIUS = 0.3
+
+
+@dataclass
+class _RobotNodes:
+    frame: viser.FrameHandle
+    label: viser.LabelHandle
+    path: viser.LineSegmentsHandle
+    pose: tuple[float, float, float] = (math.nan, math.nan, math.nan)
+    path_points: tuple[tuple[float, float], ...] = ()
+    path_sent: float = -math.inf
+    text: str = ""
+
+
+@dataclass
+class _WebMapState:
+    server: viser.ViserServer
+    markers: dict[str, CheckpointMarker]
+    status: viser.GuiMarkdownHandle
+    summary: viser.GuiMarkdownHandle
+    robots: dict[str, _RobotNodes] = field(default_factory=dict)
+    robot_colours: dict[str, Rgb] = field(default_factory=dict)
+    marker_colours: dict[str, Rgb] = field(default_factory=dict)
+    pending: FleetSnapshot | None = None
+    wake: threading.Event = field(default_factory=threading.Event)
+    stop: threading.Event = field(default_factory=threading.Event)
+    thread: threading.Thread | None = None
+
+
+class WebMap:
+    """A viser server showing the facility and the fleet.
+
+    Args:
+        facility: the plant to draw.
+        host: interface to serve on.
+        port: TCP port to serve on.
+        max_rate: most scene updates per second.
+    """
+
+    def __init__(self, facility: Facility, *, host: str = "127.0.0.1", port: int = 8080,
+                 max_rate: float = 10.0) -> None:
+        self._facility = facility
+        self._period = 1.0 / max_rate
+        # Viser prints its own banner even when not verbose; the control center prints the URL.
+        with contextlib.redirect_stdout(io.StringIO()):
+            server = viser.ViserServer(host=host, port=port, label="SafeGuard Fleet", verbose=False)
+        server.gui.configure_theme(dark_mode=True, control_width="large", show_logo=False,
+                                   show_share_button=False, brand_color=(0, 170, 230))
+        # Docked, the panel never covers the plant and the table has room for its columns.
+        server.gui.main_panel.dock_right()
+        server.gui.main_panel.set_width(PANEL_WIDTH)
+        server.scene.configure_default_lights(cast_shadow=False)
+        self._place_camera(server)
+        markers = add_floor_plan(server.scene, facility)
+        with server.gui.add_folder("Fleet"):
+            summary = server.gui.add_markdown("Waiting for robots...")
+            status = server.gui.add_markdown("")
+        with server.gui.add_folder("Legend", expand_by_default=True):
+            server.gui.add_html(legend_html(facility))
+        self._state = _WebMapState(server, markers, status, summary)
+        self._state.thread = threading.Thread(target=self._render_loop, name="webmap", daemon=True)
+        self._state.thread.start()
+
+    @property
+    def url(self) -> str:
+        """The map's address, e.g. http://127.0.0.1:8080."""
+        s = self._state.server
+        return f"http://{s.get_host()}:{s.get_port()}"
+
+    def show(self, snapshot: FleetSnapshot) -> None:
+        """Hand over the latest snapshot; returns at once, the render thread draws it."""
+        self._state.pending = snapshot
+        self._state.wake.set()
+
+    def close(self) -> None:
+        """Stop rendering and shut the viser server down."""
+        self._state.stop.set()
+        self._state.wake.set()
+        if self._state.thread is not None:
+            self._state.thread.join(timeout=1.0)
+        self._state.server.stop()
+
+    def _place_camera(self, server: viser.ViserServer) -> None:
+        xmin, ymin, xmax, ymax = self._facility.bounds
+        cx, cy, span = (xmin + xmax) / 2, (ymin + ymax) / 2, max(xmax - xmin, ymax - ymin)
+        # High and a little south of centre: reads like a floor plan yet keeps heights visible.
+        server.initial_camera.position = (cx, cy - 0.28 * span, 0.72 * span)
+        server.initial_camera.look_at = (cx, cy + 0.01 * span, 0.0)
+        server.initial_camera.up = (0.0, 0.0, 1.0)
+
+    # ------------------------------------------------------------- render thread
+
+    def _render_loop(self) -> None:
+        st = self._state
+        while not st.stop.is_set():
+            st.wake.wait()
+            st.wake.clear()
+            snapshot, started = st.pending, time.monotonic()
+            if snapshot is None or st.stop.is_set():
+                continue
+            try:
+                self._render(snapshot)
+            except (RuntimeError, ValueError) as exc:  # a closing server, a bad value
+                log.warning("web map update failed: %s", exc)
+            st.stop.wait(max(0.0, self._period - (time.monotonic() - started)))
+
+    def _render(self, snap: FleetSnapshot) -> None:
+        st = self._state
+        with st.server.atomic():
+            live = {v.state.robot_id for v in snap.robots}
+            for gone in sorted(set(st.robots) - live):
+                nodes = st.robots.pop(gone)
+                nodes.frame.remove()
+                nodes.path.remove()
+            for view in snap.robots:
+                self._render_robot(view)
+            for cp_id, marker in st.markers.items():
+                colour = visit_colour(snap.stamp, snap.last_visits.get(cp_id))
+                if st.marker_colours.get(cp_id) != colour:
+                    marker.disc.color = colour
+                    st.marker_colours[cp_id] = colour
+        summary = _summary_markdown(snap, len(st.markers))
+        if st.summary.content != summary:
+            st.summary.content = summary
+        table = _status_markdown(snap)
+        if st.status.content != table:
+            st.status.content = table
+
+    def _render_robot(self, view: RobotView) -> None:
+        st, s = self._state, view.state
+        nodes = st.robots.get(s.robot_id)
+        if nodes is None:
+            # A robot keeps its colour for the whole session, even when others come and go.
+            colour = st.robot_colours.setdefault(
+                s.robot_id, ROBOT_COLOURS[len(st.robot_colours) % len(ROBOT_COLOURS)])
+            nodes = st.robots[s.robot_id] = self._add_robot(s.robot_id, colour)
+        pose = (round(s.pose.x, 2), round(s.pose.y, 2), round(s.pose.yaw, 2))
+        if pose != nodes.pose:
+            nodes.frame.position = (pose[0], pose[1], 0.0)
+            nodes.frame.wxyz = yaw_to_wxyz(pose[2])
+            nodes.pose = pose
+        path = tuple((round(x, 2), round(y, 2)) for x, y in s.path)
+        # Paths can hold hundreds of points and change every tick: send them at PATH_RATE.
+        if path != nodes.path_points and time.monotonic() - nodes.path_sent >= 1.0 / PATH_RATE:
+            nodes.path_sent = time.monotonic()
+            if len(path) >= 2:
+                pts = np.array([(x, y, 0.08) for x, y in path], np.float32)
+                nodes.path.points = np.stack([pts[:-1], pts[1:]], axis=1)
+            nodes.path.visible = len(path) >= 2
+            nodes.path_points = path
+        text = f"{s.robot_id} · {s.mode}"
+        if text != nodes.text:
+            nodes.label.text = text
+            nodes.text = text
+
+    def _add_robot(self, robot_id: str, colour: Rgb) -> _RobotNodes:
+        scene = self._state.server.scene
+        root = f"/robots/{robot_id}"
+        frame = scene.add_frame(root, show_axes=False)
+        scene.add_cylinder(f"{root}/body", radius=ROBOT_RADIUS, height=ROBOT_HEIGHT, color=colour,
+                           position=(0, 0, ROBOT_HEIGHT / 2), cast_shadow=False)
+        # The body alone is a few pixels across at plant scale: a halo and a heading arrow
+        # make each robot findable at a glance.
+        scene.add_cylinder(f"{root}/halo", radius=1.4, height=0.04, color=colour, opacity=0.6,
+                           position=(0, 0, 0.03), cast_shadow=False)
+        scene.add_arrows(f"{root}/heading", np.array([[[0.0, 0.0, 0.15], [1.9, 0.0, 0.15]]]), colour,
+                         shaft_radius=0.12, head_radius=0.35, head_length=0.6)
+        label = scene.add_label(f"{root}/label", robot_id, position=(0, 0, ROBOT_HEIGHT + 0.4),
+                                anchor="bottom-center", font_screen_scale=1.0)
+        path = scene.add_line_segments(f"/paths/{robot_id}", np.zeros((1, 2, 3), np.float32),
+                                       colour, thickness=0.2, visible=False)
+        return _RobotNodes(frame, label, path)
+
+
+def visit_colour(now: float, visited: float | None) -> Rgb:
+    """A checkpoint marker's colour at fleet time `now`, given its last visit (None: never)."""
+    if visited is None:
+        return UNVISITED
+    # Fresh visits are green, fading linearly to grey as the checkpoint goes unchecked.
+    step = min(_FADE_STEPS, max(0, int((now - visited) / VISIT_FADE * _FADE_STEPS)))
+    t = step / _FADE_STEPS
+    return tuple(round(v + (u - v) * t) for v, u in zip(VISITED, UNVISITED, strict=True))  # type: ignore[return-value]
+
+
+def _clock(snap: FleetSnapshot) -> str:
+    if snap.sim_time:
+        return f"{snap.stamp:.1f} s (sim)"
+    return time.strftime("%H:%M:%S", time.localtime(snap.stamp))
+
+
+def _summary_markdown(snap: FleetSnapshot, checkpoints: int) -> str:
+    visited = len(snap.last_visits)
+    return (f"**Fleet time** {_clock(snap)} &nbsp; **Robots** {len(snap.robots)} &nbsp; "
+            f"**Checkpoints visited** {visited}/{checkpoints}")
+
+
+def _age(seconds: float) -> str:
+    return "now" if seconds < 1.0 else f"{int(seconds)} s ago"
+
+
+def _status_markdown(snap: FleetSnapshot) -> str:
+    if not snap.robots:
+        return "_No live robots._"
+    rows = ["| id | mode | task | goal | battery | last seen |", "|---|---|---|---|---|---|"]
+    for v in snap.robots:
+        s = v.state
+        task = s.task_id or "—"
+        if v.assigned_task and s.task_id != v.assigned_task:
+            task += " (assigning)"
+        rows.append(f"| **{s.robot_id}** | {s.mode} | {task} | {s.goal_checkpoint or '—'} | "
+                    f"{s.battery:.0%} | {_age(snap.stamp - v.last_seen)} |")
+    return "\n".join(rows)

@@ -1,0 +1,179 @@
+"""Fixtures for control-center tests: a real control-center process and real zenoh sessions."""
+
+from __future__ import annotations
+
+import os
+import queue
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+
+import pytest
+import zenoh
+
+from shared.keys import Keys
+from shared.messages import PatrolTask, Pose2D, RobotState, Twist2D
+from shared.transport import DropCounter, TransportConfig, open_session, put, typed_handler
+from tests.support import procs
+
+
+@pytest.fixture
+def free_port() -> Callable[[], int]:
+    """Returns a function giving a TCP port nobody listens on right now."""
+    return procs.free_port
+
+
+class CenterProcess:
+    """`python -m control_center ...` as a child process, its output collected line by line."""
+
+    def __init__(self, args: list[str]) -> None:
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "control_center", *args], cwd=procs.REPO,
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        )
+        self.lines: list[str] = []
+        self._new: queue.Queue[str] = queue.Queue()
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self.lines.append(line)
+            self._new.put(line)
+
+    def wait_for_line(self, needle: str, timeout: float = 30.0) -> str:
+        """Block until a line containing `needle` is printed; fail with the output if not."""
+        deadline = time.monotonic() + timeout
+        for line in self.lines:
+            if needle in line:
+                return line
+        while time.monotonic() < deadline:
+            try:
+                line = self._new.get(timeout=0.2)
+            except queue.Empty:
+                if self.proc.poll() is not None:
+                    break
+                continue
+            if needle in line:
+                return line
+        pytest.fail(f"control center never printed {needle!r}; output:\n{''.join(self.lines)}")
+
+    def stop(self) -> int:
+        """SIGTERM, then wait; returns the exit code."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        return self.proc.returncode
+
+
+@pytest.fixture
+def start_center() -> Iterator[Callable[..., CenterProcess]]:
+    """Start control-center processes; each is stopped at teardown."""
+    started: list[CenterProcess] = []
+
+    def start(*args: str) -> CenterProcess:
+        center = CenterProcess(list(args))
+        started.append(center)
+        center.wait_for_line("control center ready")
+        return center
+
+    yield start
+    for center in started:
+        center.stop()
+
+
+@pytest.fixture
+def connect() -> Iterator[Callable[[int], zenoh.Session]]:
+    """Open peer sessions to a local endpoint; closed at teardown."""
+    sessions: list[zenoh.Session] = []
+
+    def open_to(port: int) -> zenoh.Session:
+        session = open_session(TransportConfig(mode="peer", connect=(f"tcp/127.0.0.1:{port}",)))
+        sessions.append(session)
+        return session
+
+    yield open_to
+    for s in sessions:
+        s.close()
+
+
+def _wait_until(predicate: Callable[[], bool], timeout: float = 15.0, what: str = "condition") -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        time.sleep(0.05)
+    pytest.fail(f"timed out waiting for {what}")
+
+
+@pytest.fixture
+def wait_until() -> Callable[..., None]:
+    """Returns `wait_until(predicate, timeout=15, what=...)`: poll until true or fail."""
+    return _wait_until
+
+
+class TestRobot:
+    """A stand-in robot agent on a real session: liveliness token, RobotState, task echo.
+
+    It reports the task id of the latest PatrolTask it received, as a robot agent does, so
+    the control center sees its assignment acknowledged.
+    """
+
+    __test__ = False  # not a test class, despite the name
+
+    def __init__(self, session: zenoh.Session, keys: Keys, robot_id: str, xy: tuple[float, float],
+                 mode: str = "patrol", yaw: float = 0.0,
+                 path: tuple[tuple[float, float], ...] = ()) -> None:
+        self.session, self.keys, self.robot_id, self.xy, self.mode = session, keys, robot_id, xy, mode
+        self.yaw, self.path = yaw, list(path)
+        self.tasks: list[PatrolTask] = []
+        self._drops = DropCounter()
+        self._sub = session.declare_subscriber(
+            keys.task(robot_id), typed_handler(PatrolTask, lambda _k, t: self.tasks.append(t), self._drops))
+        self._token: zenoh.LivelinessToken | None = session.liveliness().declare_token(keys.alive(robot_id))
+
+    @property
+    def task(self) -> PatrolTask | None:
+        """The latest task received."""
+        return self.tasks[-1] if self.tasks else None
+
+    def publish_state(self, stamp: float) -> None:
+        """Publish one RobotState at fleet time `stamp`."""
+        task = self.task
+        put(self.session, self.keys.state(self.robot_id), RobotState(
+            robot_id=self.robot_id, stamp=stamp, pose=Pose2D(x=self.xy[0], y=self.xy[1], yaw=self.yaw),
+            twist=Twist2D(), mode=self.mode, task_id=task.task_id if task else "",
+            goal_checkpoint=task.checkpoints[0] if task and task.checkpoints else "",
+            path=self.path, battery=0.87))
+
+    def leave(self) -> None:
+        """Undeclare the liveliness token, as a robot agent that exits does."""
+        if self._token is not None:
+            self._token.undeclare()
+            self._token = None
+
+
+@pytest.fixture
+def make_robot(connect: Callable[[int], zenoh.Session]) -> Iterator[Callable[..., TestRobot]]:
+    """Returns `make_robot(session, keys, robot_id, xy, **options)`; tokens go at teardown.
+
+    It depends on `connect` so that its teardown runs while the sessions are still open.
+    """
+    robots: list[TestRobot] = []
+
+    def make(session: zenoh.Session, keys: Keys, robot_id: str, xy: tuple[float, float],
+             **kwargs: object) -> TestRobot:
+        robots.append(TestRobot(session, keys, robot_id, xy, **kwargs))
+        return robots[-1]
+
+    yield make
+    for r in robots:
+        r.leave()

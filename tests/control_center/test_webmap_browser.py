@@ -1,0 +1,94 @@
+"""The web map in a real headless Chromium: it loads, draws, and lists the fleet.
+
+Needs Python playwright and a system Chromium at /usr/bin/chromium (`pip install playwright`,
+`apt-get install chromium`); skipped otherwise. It never downloads browsers.
+"""
+
+from __future__ import annotations
+
+import shutil
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from shared.keys import Keys
+from shared.messages import CheckpointVisit
+from shared.transport import put
+
+pytestmark = pytest.mark.slow
+
+CHROMIUM = Path("/usr/bin/chromium")
+DOCS_SCREENSHOT = Path(__file__).resolve().parents[2] / "docs" / "img" / "webmap.png"
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-background-networking", "--disable-component-update",
+                 "--no-first-run", "--disable-gpu"]
+
+sync_api = pytest.importorskip("playwright.sync_api", reason="Python playwright is not installed")
+if not CHROMIUM.exists():
+    pytest.skip(f"no Chromium at {CHROMIUM} (apt-get install chromium)", allow_module_level=True)
+
+
+def test_map_shows_the_plant_and_the_fleet(start_center, connect, make_robot, free_port, tmp_path):
+    zenoh_port, ui_port = free_port(), free_port()
+    center = start_center("--mode", "peer", "--listen", f"tcp/127.0.0.1:{zenoh_port}",
+                          "--ui-port", str(ui_port))
+    url = center.wait_for_line("control center map:").split(": ", 1)[1].strip()
+    assert url == f"http://127.0.0.1:{ui_port}"
+
+    session, keys = connect(zenoh_port), Keys()
+    robots = [
+        make_robot(session, keys, "g1_0", (10.0, 4.5), path=((10.0, 4.5), (16.5, 4.5), (18.5, 7.0),
+                                                             (18.5, 12.5))),
+        make_robot(session, keys, "g1_1", (46.0, 18.0), mode="charging", yaw=3.14),
+        make_robot(session, keys, "g1_2", (40.5, 22.0), yaw=1.57,
+                   path=((40.5, 22.0), (40.5, 26.5), (38.0, 28.5))),
+    ]
+    stop = threading.Event()
+
+    def publish() -> None:
+        while not stop.is_set():
+            for r in robots:
+                r.publish_state(time.time())
+            put(session, keys.checkpoint("g1_0"),
+                CheckpointVisit(robot_id="g1_0", checkpoint_id="cp_prod_sw", stamp=time.time() - 30))
+            stop.wait(0.1)
+
+    publisher = threading.Thread(target=publish, daemon=True)
+    publisher.start()
+    try:
+        with sync_api.sync_playwright() as pw:
+            browser = pw.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_ARGS)
+            try:
+                page = browser.new_page(viewport={"width": 1600, "height": 900})
+                page.goto(url, wait_until="load", timeout=30_000)
+                page.wait_for_selector("canvas", state="attached", timeout=30_000)
+                # The fleet panel lists each robot with its mode once the tasks are out.
+                page.wait_for_function(
+                    "() => ['g1_0', 'g1_1', 'g1_2', 'patrol', 'charging', 'patrol-']"
+                    ".every(t => document.body.innerText.includes(t))", timeout=30_000)
+                # Headless Chromium renders WebGL in software, and viser says so in a toast.
+                for close in page.locator(".mantine-Notification-closeButton").all():
+                    close.click()
+                page.wait_for_timeout(1500)  # let the renderer settle before the picture
+                shot = tmp_path / "webmap.png"
+                page.screenshot(path=str(shot))
+                text = page.inner_text("body")
+            finally:
+                browser.close()
+    finally:
+        stop.set()
+        publisher.join()
+    assert page_has_table_row(text, "g1_0", "patrol")
+    assert page_has_table_row(text, "g1_1", "charging")
+    assert page_has_table_row(text, "g1_2", "patrol")
+    assert shot.stat().st_size > 10_000
+    if not DOCS_SCREENSHOT.exists():  # the docs' picture, taken once
+        DOCS_SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(shot, DOCS_SCREENSHOT)
+    assert center.stop() == 0
+
+
+def page_has_table_row(text: str, robot_id: str, mode: str) -> bool:
+    """True if one line of the page's text names both the robot and its mode."""
+    return any(robot_id in line and mode in line for line in text.splitlines())
