@@ -13,12 +13,12 @@ import time
 from collections import Counter
 
 import pytest
-import zenoh
 
+from shared.clock import TickBarrier
 from shared.facility import load_facility
 from shared.keys import CONTROL_CENTER, Keys
-from shared.messages import ClockTick, TickDone
-from shared.transport import DropCounter, put, typed_handler
+from shared.messages import ClockTick
+from shared.transport import put
 
 pytestmark = pytest.mark.slow
 
@@ -37,44 +37,6 @@ def _split_covers_all(*robots) -> bool:
 def _solo_covers_all(robot, after: float) -> bool:
     t = robot.task
     return t is not None and t.stamp > after and sorted(t.checkpoints) == CHECKPOINTS
-
-
-class SimulatorSide:
-    """The simulator's half of sync mode, kept in the test: who takes part, who is done."""
-
-    def __init__(self, session: zenoh.Session, keys: Keys) -> None:
-        self._cond = threading.Condition()
-        self.participants: set[str] = set()
-        self.done: dict[str, int] = {}
-        self.drops = DropCounter()
-        self._subs = [
-            session.liveliness().declare_subscriber(
-                keys.sync_participant("*"), self._on_token, history=True),
-            session.declare_subscriber(
-                keys.tick_done("*"), typed_handler(TickDone, self._on_done, self.drops)),
-        ]
-
-    def _on_token(self, sample: zenoh.Sample) -> None:
-        with self._cond:
-            name = Keys.last_chunk(str(sample.key_expr))
-            if sample.kind == zenoh.SampleKind.PUT:
-                self.participants.add(name)
-            else:
-                self.participants.discard(name)
-            self._cond.notify_all()
-
-    def _on_done(self, _key: str, msg: TickDone) -> None:
-        with self._cond:
-            self.done[msg.participant] = max(msg.tick, self.done.get(msg.participant, -1))
-            self._cond.notify_all()
-
-    def wait(self, predicate, timeout: float) -> bool:
-        with self._cond:
-            return self._cond.wait_for(predicate, timeout)
-
-    def close(self) -> None:
-        for sub in self._subs:
-            sub.undeclare()
 
 
 def test_realtime_split_and_handover(start_center, connect, make_robot, free_port, wait_until):
@@ -116,8 +78,9 @@ def test_sync_ticks_split_and_handover(start_center, connect, make_robot, free_p
     center = start_center("--headless", "--sync", "--seed", "3", "--mode", "peer",
                           "--listen", f"tcp/127.0.0.1:{port}")
     session, keys = connect(port), Keys()
-    sim = SimulatorSide(session, keys)
-    assert sim.wait(lambda: CONTROL_CENTER in sim.participants, timeout=15)
+    barrier = TickBarrier(session, keys)  # the simulator's side of sync mode
+    assert barrier.wait_participants(1, timeout=15)
+    assert barrier.participants == {CONTROL_CENTER}
     west, east = make_robot(session, keys, "g1_0", WEST), make_robot(session, keys, "g1_1", EAST)
     robots = [west, east]
     tick = 0
@@ -130,8 +93,7 @@ def test_sync_ticks_split_and_handover(start_center, connect, make_robot, free_p
             for r in robots:
                 r.publish_state(stamp)
             put(session, keys.clock, ClockTick(tick=tick, stamp=stamp, sync=True))
-            assert sim.wait(lambda n=tick: sim.done.get(CONTROL_CENTER, -1) >= n, timeout=10), \
-                f"control center never finished tick {tick}"
+            assert barrier.wait_done(tick, timeout=10) == set(), f"control center missed tick {tick}"
             tick += 1
             if until():
                 return True
@@ -145,6 +107,5 @@ def test_sync_ticks_split_and_handover(start_center, connect, make_robot, free_p
     assert run_ticks(lambda: _solo_covers_all(west, both)), "survivor never got every checkpoint"
     # Under sync, task stamps are simulation times of the ticks that issued them.
     assert west.task.stamp > both >= 10.0
-    assert sim.done[CONTROL_CENTER] == tick - 1  # exactly the ticks sent, none ahead
-    sim.close()
+    barrier.close()
     assert center.stop() == 0
