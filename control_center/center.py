@@ -78,7 +78,8 @@ class ControlCenter:
         self.planner = PatrolPlanner(self.facility, seed=config.seed)
         self.session: zenoh.Session = open_session(config.transport)
         try:
-            self.registry = FleetRegistry(self.keys, state_timeout=None if config.sync else STATE_TIMEOUT)
+            self.registry = FleetRegistry(self.keys, state_timeout=None if config.sync else STATE_TIMEOUT,
+                                          lockstep=config.sync)
             self.registry.attach(self.session)
             self.clock: Clock = (SyncClock(self.session, self.keys, CONTROL_CENTER) if config.sync
                                  else RealtimeClock(REALTIME_TICK))

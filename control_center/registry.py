@@ -76,14 +76,20 @@ class FleetRegistry:
         state_timeout: fleet seconds without a state after which a robot leaves; None
             (sync mode) keeps a robot for as long as its token lives, since sim time
             advances only when everyone is done.
+        lockstep: sync mode: `update(now)` takes in only messages stamped before `now`.
+            A robot handles tick n while we do, so whether its tick-n state has arrived yet
+            is a race; holding it to the next tick makes the run a function of the seed.
 
     Attributes:
         drops: counter of messages dropped as invalid.
     """
 
-    def __init__(self, keys: Keys, *, state_timeout: float | None = STATE_TIMEOUT) -> None:
+    def __init__(self, keys: Keys, *, state_timeout: float | None = STATE_TIMEOUT,
+                 lockstep: bool = False) -> None:
         self.keys = keys
         self.state_timeout = state_timeout
+        self.lockstep = lockstep
+        self._held: list[_Event] = []
         self.drops = DropCounter()
         self._queue: queue.SimpleQueue[_Event] = queue.SimpleQueue()
         self._robots: dict[str, RobotRecord] = {}
@@ -144,12 +150,14 @@ class FleetRegistry:
 
     def update(self, now: float) -> RegistryUpdate:
         """Apply everything that arrived since the last call, as of fleet time `now`."""
-        events = []
+        events, self._held = self._held, []
         while True:
             try:
                 events.append(self._queue.get_nowait())
             except queue.Empty:
                 break
+        if self.lockstep:
+            events, self._held = _split_before(events, now)
         events.sort(key=lambda e: e.robot_id)  # stable: arrival order kept within a robot
         visits: list[CheckpointVisit] = []
         for e in events:
@@ -197,3 +205,12 @@ class FleetRegistry:
     def last_visits(self) -> dict[str, CheckpointVisit]:
         """Checkpoint id -> its most recent visit."""
         return dict(self._last_visit)
+
+
+def _split_before(events: list[_Event], now: float) -> tuple[list[_Event], list[_Event]]:
+    """(events stamped before `now` or carrying no stamp, the rest), arrival order kept."""
+    ready, later = [], []
+    for e in events:
+        stamp = getattr(e.payload, "stamp", None)
+        (later if stamp is not None and stamp >= now else ready).append(e)
+    return ready, later

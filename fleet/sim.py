@@ -53,6 +53,7 @@ from shared.transport import (
     TransportConfig,
     add_transport_args,
     open_session,
+    wait_matched,
     transport_from_args,
     typed_handler,
 )
@@ -150,7 +151,7 @@ class Simulator:
         self.tick = 0
         self.stamp0 = 0.0
         """Fleet time of tick 0: 0 under --sync, the Unix start time in real time."""
-        self._lock = threading.Lock()
+        self._lock = threading.Condition()
         self._commands: dict[str, tuple[VelocityCommand, float]] = {}
 
     @property
@@ -173,6 +174,21 @@ class Simulator:
             return
         with self._lock:
             self._commands[cmd.robot_id] = (cmd, self.stamp)
+            self._lock.notify_all()
+
+    def wait_commands(self, robot_ids: set[str], timeout: float) -> set[str]:
+        """Wait until each robot's latest command is stamped with this tick; returns the late.
+
+        Sync mode: an agent sends its command before its TickDone, but Zenoh orders messages
+        per key, not across keys, so the TickDone may overtake the command.
+        """
+        def late() -> set[str]:
+            return {r for r in robot_ids
+                    if r not in self._commands or self._commands[r][0].stamp < self.stamp}
+
+        with self._lock:
+            self._lock.wait_for(lambda: not late(), timeout)
+            return late()
 
     def sense(self) -> list[tuple[str, str, object]]:
         """This tick's sensor messages as (robot_id, sensor kind, message)."""
@@ -252,12 +268,19 @@ class SimNode:
         self._cmd_sub = session.declare_subscriber(
             keys.cmd_vel("*"), typed_handler(VelocityCommand, on_cmd, self.drops))
 
+    def wait_subscribers(self, timeout: float) -> bool:
+        """Wait until every robot's sensor topics have a subscriber (see wait_matched)."""
+        return wait_matched(list(self._pubs.values()), timeout)
+
     def publish_tick(self, sync: bool) -> None:
         """Publish this tick's sensor data, then its ClockTick."""
+        kinds = set()
         for rid, kind, msg in self.sim.sense():
             self._pubs[(rid, kind)].put(encode(msg))
+            kinds.add(kind)
             self.published += 1
-        self._clock.put(encode(ClockTick(tick=self.sim.tick, stamp=self.sim.stamp, sync=sync)))
+        self._clock.put(encode(ClockTick(tick=self.sim.tick, stamp=self.sim.stamp, sync=sync,
+                                         sensors=sorted(kinds))))
         self.published += 1
 
     def publish_status(self, rtf: float, finished: bool = False) -> None:
@@ -294,8 +317,12 @@ def run(config: SimConfig, transport: TransportConfig, stop: threading.Event) ->
                 log.info("facility %s, robots %s, %s at %g Hz, cameras %s", facility.name,
                          ",".join(sim.robot_ids), "sync" if config.sync else "real time",
                          config.control_rate, cameras)
-                if barrier is not None and not _wait_participants(barrier, config, stop):
-                    return EXIT_NO_PARTICIPANTS
+                if barrier is not None:
+                    if not _wait_participants(barrier, config, stop):
+                        return EXIT_NO_PARTICIPANTS
+                    if not node.wait_subscribers(SUBSCRIBER_WAIT_S):
+                        log.warning("some robots' sensor topics have no subscriber after %.0f s",
+                                    SUBSCRIBER_WAIT_S)
                 _loop(sim, node, barrier, stop)
                 log.info("stopped at tick %d (t=%.2f s); bad messages dropped: %d",
                          sim.tick, sim.sim_time, node.drops.count + (barrier.drops.count if barrier else 0))
@@ -306,6 +333,12 @@ def run(config: SimConfig, transport: TransportConfig, stop: threading.Event) ->
     finally:
         sim.close()
     return 0
+
+
+COMMAND_WAIT_S = 2.0
+"""Sync mode: how long to wait for a participant's command after its TickDone."""
+SUBSCRIBER_WAIT_S = 10.0
+"""How long sync mode waits for the agents' sensor subscriptions before tick 0."""
 
 
 def _wait_participants(barrier: TickBarrier, config: SimConfig, stop: threading.Event) -> bool:
@@ -340,6 +373,9 @@ def _loop(sim: Simulator, node: SimNode, barrier: TickBarrier | None, stop: thre
             status_wall, status_sim = now, sim.sim_time
         if barrier is not None:
             _wait_done(barrier, sim.tick, stop)
+            late = sim.wait_commands(barrier.participants & set(sim.robot_ids), COMMAND_WAIT_S)
+            if late:
+                log.warning("tick %d: no command from %s; they stand still", sim.tick, ", ".join(sorted(late)))
         else:
             stop.wait(max(0.0, start + (sim.tick + 1) * cfg.dt - time.monotonic()))
         if stop.is_set():

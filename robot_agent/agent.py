@@ -27,12 +27,19 @@ from shared.facility import Facility, FacilityError, load_facility
 from shared.g1 import G1_BODY_RADIUS, G1_MAX_LATERAL_SPEED, G1_MAX_YAW_RATE, G1_PATROL_SPEED
 from shared.keys import Keys
 from shared.messages import (
-    MAX_PATH_POINTS, MAX_RECENT_VISITS, CheckpointVisit, Odometry, PatrolTask, Pose2D, RgbdFrame,
+    MAX_PATH_POINTS, MAX_RECENT_VISITS, CheckpointVisit, ClockTick, Odometry, PatrolTask, Pose2D, RgbdFrame,
     RobotState, check_id,
 )
-from shared.transport import DropCounter, add_transport_args, open_session, put, transport_from_args, typed_handler
+from shared.codec import encode
+from shared.transport import (
+    DropCounter, add_transport_args, open_session, put, transport_from_args, typed_handler, wait_matched,
+)
 
 log = logging.getLogger("robot_agent")
+SENSOR_WAIT_S = 5.0
+"""Sync mode: how long to wait for a tick's sensor data before going on without it."""
+LISTENER_WAIT_S = 10.0
+"""Sync mode: how long to wait for the control center's subscription before joining the ticks."""
 
 
 @dataclass(frozen=True)
@@ -69,23 +76,46 @@ class AgentConfig:
 
 
 class _Inbox:
-    """The latest sensor data and tasks, filled by Zenoh callbacks, drained by the loop."""
+    """The latest sensor data and tasks, filled by Zenoh callbacks, drained by the loop.
 
-    def __init__(self) -> None:
-        self._lock = threading.Lock()
+    In lockstep (sync) mode a task stamped at the current tick or later waits for the next
+    tick: the control center works on tick n while we do, so whether its tick-n task has
+    arrived yet is a race, and holding it makes the run a function of the seed. (Sensor
+    data needs no such rule: the simulator publishes it before the tick itself.)
+    """
+
+    def __init__(self, lockstep: bool) -> None:
+        self._lock = threading.Condition()
+        self._lockstep = lockstep
         self.odom: Odometry | None = None
         self.frame: RgbdFrame | None = None
-        self.task: PatrolTask | None = None
+        self._tasks: list[PatrolTask] = []
 
     def put(self, attr: str, value: object) -> None:
         with self._lock:
             setattr(self, attr, value)
+            self._lock.notify_all()
 
-    def take(self) -> tuple[Odometry | None, RgbdFrame | None, PatrolTask | None]:
+    def wait_sensors(self, kinds: list[str], stamp: float, timeout: float) -> bool:
+        """Wait until odometry (and a frame, if listed) stamped `stamp` or later are in."""
+        def arrived() -> bool:
+            return ((self.odom is not None and self.odom.stamp >= stamp)
+                    and ("rgbd" not in kinds or (self.frame is not None and self.frame.stamp >= stamp)))
+
         with self._lock:
-            frame, task = self.frame, self.task
-            self.frame = self.task = None
-            return self.odom, frame, task
+            return self._lock.wait_for(arrived, timeout)
+
+    def put_task(self, task: PatrolTask) -> None:
+        with self._lock:
+            self._tasks.append(task)
+
+    def take(self, now: float) -> tuple[Odometry | None, RgbdFrame | None, PatrolTask | None]:
+        """The latest odometry, a frame not taken before, and the newest task due at `now`."""
+        with self._lock:
+            frame, self.frame = self.frame, None
+            due = [t for t in self._tasks if not (self._lockstep and t.stamp >= now)]
+            self._tasks = [t for t in self._tasks if t not in due]
+            return self.odom, frame, due[-1] if due else None
 
 
 class Agent:
@@ -107,7 +137,7 @@ class Agent:
         self.locomotion = make_locomotion(config.locomotion, session, keys, config.robot_id)
         self.visits: list[CheckpointVisit] = []
         self.drops = DropCounter()
-        self._inbox = inbox = _Inbox()
+        self._inbox = inbox = _Inbox(lockstep=config.sync)
         self._last_frame_stamp = -1.0
         self._state_every = max(1, round(config.control_rate / config.state_rate))
         rid = config.robot_id
@@ -117,26 +147,35 @@ class Agent:
             session.declare_subscriber(keys.sensor(rid, "rgbd"), typed_handler(
                 RgbdFrame, lambda _k, m: inbox.put("frame", m), self.drops)),
             session.declare_subscriber(keys.task(rid), typed_handler(
-                PatrolTask, lambda _k, m: inbox.put("task", m), self.drops)),
+                PatrolTask, lambda _k, m: inbox.put_task(m), self.drops)),
         ]
+        self._state_pub = session.declare_publisher(keys.state(rid))
         self._token = session.liveliness().declare_token(keys.alive(rid))
 
-    def step(self, tick: int, now: float) -> None:
-        """One control period at fleet time `now`."""
-        odom, frame, task = self._inbox.take()
+    def wait_listeners(self, timeout: float) -> bool:
+        """Wait until someone (the control center) subscribes to this robot's state."""
+        return wait_matched([self._state_pub], timeout)
+
+    def step(self, tick: ClockTick) -> None:
+        """One control period, at the tick's fleet time."""
+        now = tick.stamp
+        if tick.sync and not self._inbox.wait_sensors(tick.sensors, now, SENSOR_WAIT_S):
+            log.warning("tick %d: sensor data %s did not arrive", tick.tick, tick.sensors)
+        odom, frame, task = self._inbox.take(now)
         if task is not None and task.robot_id == self.config.robot_id and task.task_id != self.patrol.task_id:
             unknown = self.patrol.assign(task, now)
             if unknown:
                 log.warning("task %s names unknown checkpoints %s; skipping them", task.task_id, unknown)
             self.navigator.clear_goal()
         if odom is None:
-            return  # no pose yet: nothing to plan from
+            self.locomotion.command(0.0, 0.0, 0.0, now)  # no pose yet: nothing to plan from
+            return
         pose = (odom.pose.x, odom.pose.y, odom.pose.yaw)
         if frame is not None and frame.stamp > self._last_frame_stamp:
             self._last_frame_stamp = frame.stamp
             self._sense(frame, now, pose)
         self._patrol(pose, (odom.twist.vx, odom.twist.vy, odom.twist.wz), now)
-        if tick % self._state_every == 0:
+        if tick.tick % self._state_every == 0:
             self._publish_state(odom, now)
 
     def _sense(self, frame: RgbdFrame, now: float, pose: tuple[float, float, float]) -> None:
@@ -174,18 +213,19 @@ class Agent:
         if len(path) > MAX_PATH_POINTS:
             path = path[np.linspace(0, len(path) - 1, MAX_PATH_POINTS).astype(int)]
         goal = self.patrol.goal
-        put(self._session, self.keys.state(self.config.robot_id), RobotState(
+        self._state_pub.put(encode(RobotState(
             robot_id=self.config.robot_id, stamp=now,
             pose=Pose2D(x=odom.pose.x, y=odom.pose.y, yaw=odom.pose.yaw),
             twist=self.locomotion.last, mode="patrol" if goal else "idle",
             task_id=self.patrol.task_id, goal_checkpoint=goal.id if goal else "",
             path=[(round(float(x), 2), round(float(y), 2)) for x, y in path],
             visited=self.visits,
-        ))
+        )))
 
     def close(self) -> None:
         self.locomotion.command(0.0, 0.0, 0.0, 0.0)
         self._token.undeclare()
+        self._state_pub.undeclare()
         for sub in self._subs:
             sub.undeclare()
 
@@ -196,7 +236,7 @@ def run(agent: Agent, clock: Clock, stop: threading.Event) -> None:
         tick = clock.wait_tick(0.5)
         if tick is None:
             continue
-        agent.step(tick.tick, tick.stamp)
+        agent.step(tick)
         clock.tick_done(tick.tick)
 
 
@@ -237,6 +277,9 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     with open_session(transport) as session:
         agent = Agent(config, facility, session)
+        if config.sync and not agent.wait_listeners(LISTENER_WAIT_S):
+            log.warning("nobody subscribes to our state after %.0f s; joining the ticks anyway",
+                        LISTENER_WAIT_S)
         clock: Clock = (SyncClock(session, agent.keys, config.robot_id) if config.sync
                         else RealtimeClock(config.period))
         log.info("agent %s up (%s)", config.robot_id, "sync" if config.sync else "real time")

@@ -218,11 +218,15 @@ class ClockTick:
         tick: tick index from 0.
         stamp: simulation time at this tick, seconds.
         sync: True when the simulator waits for every participant's TickDone before the next.
+        sensors: the sensor kinds ("odom", "rgbd" ...) published for every robot just before
+            this tick and stamped with it. Zenoh keeps order per key, not across keys, so in
+            sync mode an agent waits for these before it handles the tick.
     """
 
     tick: int = bounded(lo=0)
     stamp: float = bounded(lo=0.0)
     sync: bool = False
+    sensors: list[str] = bounded(default_factory=list, max_len=8)
 
 
 @message

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
@@ -160,3 +161,18 @@ def typed_handler(
 def put(session: zenoh.Session, key: str, msg: Any) -> None:
     """Encode and publish a message."""
     session.put(key, encode(msg))
+
+
+def wait_matched(publishers: list[zenoh.Publisher], timeout: float) -> bool:
+    """Wait until every publisher has a matching subscriber; False if some had none in time.
+
+    Sync mode needs it before the first tick: a participant's liveliness token and its
+    subscriptions travel separately, so seeing the token does not prove its subscriptions
+    have reached us, and a tick-0 message published into the void would change the run.
+    """
+    deadline = time.monotonic() + timeout
+    while not all(p.matching_status.matching for p in publishers):
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.01)
+    return True
