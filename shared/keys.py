@@ -54,6 +54,18 @@ class Keys:
         """Liveliness token of a robot agent."""
         return self._robot_or_wild(robot_id, "alive")
 
+    def alert(self, alert_id: str = "*") -> str:
+        return self._id_key("alert", alert_id)
+
+    def alert_receipt(self, alert_id: str = "*") -> str:
+        return self._id_key("alert", alert_id, "receipt")
+
+    def alert_ack(self, alert_id: str = "*") -> str:
+        return self._id_key("alert", alert_id, "ack")
+
+    def incident(self, incident_id: str = "*") -> str:
+        return self._id_key("incident", incident_id)
+
     @property
     def clock(self) -> str:
         return f"{self.prefix}/sim/clock"
@@ -82,6 +94,11 @@ class Keys:
         """The robot id in a `robot/{id}/...` key."""
         chunks = str(key).split("/")
         return chunks[chunks.index("robot", 1) + 1]
+
+    def _id_key(self, kind: str, ident: str, *rest: str) -> str:
+        if ident != "*":
+            check_id(ident, f"{kind} id")
+        return "/".join((self.prefix, kind, ident, *rest))
 
     def _robot_or_wild(self, robot_id: str, *rest: str) -> str:
         if robot_id == "*":

@@ -272,3 +272,152 @@ class SimStatus:
     real_time_factor: float = bounded(0.0, lo=0.0, hi=1e6)
     robots: list[RobotSimStats] = bounded(default_factory=list, max_len=256)
     finished: bool = False
+
+
+HAZARDS = ("fire", "smoke", "thermal", "intruder", "fall", "other")
+INCIDENT_STATUSES = ("open", "acknowledged", "escalated", "resolved")
+MAX_EVIDENCE_BYTES = 512 * 1024
+MAX_THERMAL_PIXELS = 640 * 512
+
+
+@message
+class ThermalFrame:
+    """One radiometric thermal image (`robot/{id}/sensor/thermal`), FLIR Lepton-like.
+
+    Attributes:
+        robot_id: the robot.
+        stamp: fleet time of capture.
+        intrinsics: pinhole intrinsics of the thermal camera.
+        camera_position: camera origin in the facility frame, metres.
+        camera_rotation: row-major 3x3, camera (OpenCV convention) to facility frame.
+        centikelvin: temperatures, little-endian uint16 in 0.01 K, row-major, width x height
+            (the Lepton's TLinear output: 27315 is 0 °C).
+    """
+
+    robot_id: str
+    stamp: float = bounded(lo=0.0)
+    intrinsics: CameraIntrinsics
+    camera_position: tuple[float, float, float]
+    camera_rotation: tuple[float, float, float, float, float, float, float, float, float]
+    centikelvin: bytes = bounded(max_len=2 * MAX_THERMAL_PIXELS)
+
+    def __post_init__(self) -> None:
+        check_id(self.robot_id, "robot_id")
+        expected = 2 * self.intrinsics.width * self.intrinsics.height
+        if len(self.centikelvin) != expected:
+            raise ValueError(f"centikelvin holds {len(self.centikelvin)} bytes, expected {expected}")
+
+
+@message
+class Alert:
+    """A robot's alert about a hazard (`alert/{alert_id}`), sent until a receipt comes back.
+
+    Attributes:
+        alert_id: unique, chosen by the robot (e.g. "{robot_id}-{sequence}").
+        robot_id: the robot that raised it.
+        stamp: fleet time of detection.
+        hazard: one of HAZARDS.
+        severity: 0..1 (the paper's S_fire for fires).
+        stage: fire stage 1..4, 0 where it does not apply.
+        position: the hazard's position in the facility frame, metres.
+        summary: one line for the operator.
+        rgb_jpeg: evidence crop, JPEG, may be empty.
+        thermal_jpeg: evidence thermal crop, false-colour JPEG, may be empty.
+        trace: the reasoning trace so far, one line per step.
+    """
+
+    alert_id: str
+    robot_id: str
+    stamp: float = bounded(lo=0.0)
+    hazard: str = bounded(max_len=16)
+    severity: float = bounded(0.0, lo=0.0, hi=1.0)
+    stage: int = bounded(0, lo=0, hi=4)
+    position: tuple[float, float, float]
+    summary: str = bounded("", max_len=512)
+    rgb_jpeg: bytes = bounded(b"", max_len=MAX_EVIDENCE_BYTES)
+    thermal_jpeg: bytes = bounded(b"", max_len=MAX_EVIDENCE_BYTES)
+    trace: list[str] = bounded(default_factory=list, max_len=64)
+
+    def __post_init__(self) -> None:
+        check_id(self.alert_id, "alert_id")
+        check_id(self.robot_id, "robot_id")
+        if self.hazard not in HAZARDS:
+            raise ValueError(f"hazard {self.hazard!r} not one of {HAZARDS}")
+
+
+@message
+class AlertReceipt:
+    """The control center has stored an alert (`alert/{alert_id}/receipt`).
+
+    Attributes:
+        alert_id: the alert stored.
+        incident_id: the incident it was filed under.
+        stamp: fleet time of storage.
+    """
+
+    alert_id: str
+    incident_id: str
+    stamp: float = bounded(lo=0.0)
+
+    def __post_init__(self) -> None:
+        check_id(self.alert_id, "alert_id")
+        check_id(self.incident_id, "incident_id")
+
+
+@message
+class AlertAck:
+    """An operator acknowledged an alert (`alert/{alert_id}/ack`), published by the control center.
+
+    Attributes:
+        alert_id: the alert.
+        incident_id: its incident.
+        operator: who acknowledged it.
+        note: what they wrote, may be empty.
+        stamp: fleet time of the acknowledgement.
+    """
+
+    alert_id: str
+    incident_id: str
+    operator: str = bounded(max_len=64)
+    note: str = bounded("", max_len=1024)
+    stamp: float = bounded(lo=0.0)
+
+    def __post_init__(self) -> None:
+        check_id(self.alert_id, "alert_id")
+        check_id(self.incident_id, "incident_id")
+        if not self.operator.strip():
+            raise ValueError("operator must be named")
+
+
+@message
+class IncidentUpdate:
+    """The control center's view of an incident (`incident/{incident_id}`), on every change.
+
+    Attributes:
+        incident_id: the incident.
+        hazard: one of HAZARDS.
+        status: "open", "acknowledged", "escalated" or "resolved".
+        position: best estimate of the hazard's position, metres.
+        severity: highest severity reported, 0..1.
+        alert_ids: every alert filed under it.
+        robots: robots that reported it.
+        stamp: fleet time of this update.
+        acknowledged_by: operator, "" while unacknowledged.
+    """
+
+    incident_id: str
+    hazard: str = bounded(max_len=16)
+    status: str = bounded("open", max_len=16)
+    position: tuple[float, float, float]
+    severity: float = bounded(0.0, lo=0.0, hi=1.0)
+    alert_ids: list[str] = bounded(default_factory=list, max_len=1024)
+    robots: list[str] = bounded(default_factory=list, max_len=256)
+    stamp: float = bounded(lo=0.0)
+    acknowledged_by: str = bounded("", max_len=64)
+
+    def __post_init__(self) -> None:
+        check_id(self.incident_id, "incident_id")
+        if self.hazard not in HAZARDS:
+            raise ValueError(f"hazard {self.hazard!r} not one of {HAZARDS}")
+        if self.status not in INCIDENT_STATUSES:
+            raise ValueError(f"status {self.status!r} is not an incident status")

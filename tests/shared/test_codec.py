@@ -39,14 +39,24 @@ def _strategy(hint: typing.Any, bounds: codec.Bounds | None) -> st.SearchStrateg
     raise TypeError(hint)
 
 
+ENUMERATED = {"mode": messages.ROBOT_MODES, "hazard": messages.HAZARDS,
+              "status": messages.INCIDENT_STATUSES}
+"""Fields whose strings come from a fixed set."""
+
+
 def _message_strategy(cls: type) -> st.SearchStrategy:
     hints = typing.get_type_hints(cls)
     fields = {}
     for f in dataclasses.fields(cls):
-        if f.name == "mode":
-            fields[f.name] = st.sampled_from(messages.ROBOT_MODES)
+        if f.name in ENUMERATED:
+            fields[f.name] = st.sampled_from(ENUMERATED[f.name])
             continue
         fields[f.name] = _strategy(hints[f.name], f.metadata.get("bounds"))
+    if cls is messages.ThermalFrame:  # the pixel buffer's size follows the intrinsics
+        small = st.builds(messages.CameraIntrinsics, width=st.integers(1, 64), height=st.integers(1, 64),
+                          fx=st.just(100.0), fy=st.just(100.0), cx=st.just(32.0), cy=st.just(24.0))
+        return small.flatmap(lambda k: st.builds(cls, **{
+            **fields, "intrinsics": st.just(k), "centikelvin": st.just(b"\x10\x6b" * (k.width * k.height))}))
     return st.builds(cls, **fields)
 
 

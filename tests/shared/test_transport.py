@@ -17,7 +17,10 @@ def test_processes_exchange_messages_through_the_router() -> None:
     got: queue.Queue[Odometry] = queue.Queue()
     drops = DropCounter()
     with router() as ep, process("-m", "tests.shared.echo_node", ep) as echo:
-        assert echo.stdout.readline().strip() == "ready"
+        lines = [echo.stdout.readline() for _ in range(1)]
+        while lines[-1] and lines[-1].strip() != "ready" and len(lines) < 50:
+            lines.append(echo.stdout.readline())  # zenoh may log before the node is ready
+        assert lines[-1].strip() == "ready", lines
         with open_session(TransportConfig(mode="client", connect=(ep,))) as session, \
                 session.declare_subscriber(keys.sensor("*", "odom"),
                                            typed_handler(Odometry, lambda _k, m: got.put(m), drops)):
