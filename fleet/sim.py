@@ -25,7 +25,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -256,6 +256,7 @@ class SimNode:
             for rid in sim.robot_ids for kind in ("odom", "rgbd")
         }
         self._clock = session.declare_publisher(keys.clock, congestion_control=block)
+        self._last_clock = b""
         self._status = session.declare_publisher(keys.sim_status, congestion_control=block)
 
         def on_cmd(key: str, cmd: VelocityCommand) -> None:
@@ -279,9 +280,15 @@ class SimNode:
             self._pubs[(rid, kind)].put(encode(msg))
             kinds.add(kind)
             self.published += 1
-        self._clock.put(encode(ClockTick(tick=self.sim.tick, stamp=self.sim.stamp, sync=sync,
-                                         sensors=sorted(kinds))))
+        self._last_clock = encode(ClockTick(tick=self.sim.tick, stamp=self.sim.stamp, sync=sync,
+                                            sensors=sorted(kinds)))
+        self._clock.put(self._last_clock)
         self.published += 1
+
+    def resend_clock(self) -> None:
+        """Publish the current tick's ClockTick again."""
+        if self._last_clock:
+            self._clock.put(self._last_clock)
 
     def publish_status(self, rtf: float, finished: bool = False) -> None:
         """Publish SimStatus for the current tick with the given real-time factor."""
@@ -372,10 +379,11 @@ def _loop(sim: Simulator, node: SimNode, barrier: TickBarrier | None, stop: thre
             node.publish_status(rtf if sim.tick else 0.0)
             status_wall, status_sim = now, sim.sim_time
         if barrier is not None:
-            _wait_done(barrier, sim.tick, stop)
+            _wait_done(barrier, sim.tick, stop, node.resend_clock)
             late = sim.wait_commands(barrier.participants & set(sim.robot_ids), COMMAND_WAIT_S)
             if late:
-                log.warning("tick %d: no command from %s; they stand still", sim.tick, ", ".join(sorted(late)))
+                log.warning("tick %d: no command from %s; keeping their previous one", sim.tick,
+                            ", ".join(sorted(late)))
         else:
             stop.wait(max(0.0, start + (sim.tick + 1) * cfg.dt - time.monotonic()))
         if stop.is_set():
@@ -389,13 +397,17 @@ def _loop(sim: Simulator, node: SimNode, barrier: TickBarrier | None, stop: thre
             return
 
 
-def _wait_done(barrier: TickBarrier, tick: int, stop: threading.Event) -> None:
+def _wait_done(barrier: TickBarrier, tick: int, stop: threading.Event, resend: Callable[[], None]) -> None:
     waited = 0.0
     while not stop.is_set():
         laggards = barrier.wait_done(tick, timeout=0.1)
         if not laggards:
             return
         waited += 0.1
+        if round(waited * 10) % 10 == 0:
+            # A participant whose clock subscription was still on its way missed the tick;
+            # participants ignore ticks they have already seen, so re-sending is safe.
+            resend()
         if waited >= 10.0:  # say who holds the run up, every 10 s
             log.warning("tick %d: still waiting for %s", tick, ", ".join(sorted(laggards)))
             waited = 0.0

@@ -71,6 +71,7 @@ class SyncClock:
         self._keys = keys
         self._participant = participant
         self._ticks: queue.Queue[ClockTick] = queue.Queue()
+        self._last = -1
         self.drops = DropCounter()
         self._sub = session.declare_subscriber(
             keys.clock, typed_handler(ClockTick, lambda _k, t: self._ticks.put(t), self.drops)
@@ -78,10 +79,15 @@ class SyncClock:
         self._token = session.liveliness().declare_token(keys.sync_participant(participant))
 
     def wait_tick(self, timeout: float) -> ClockTick | None:
-        try:
-            return self._ticks.get(timeout=timeout)
-        except queue.Empty:
-            return None
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                tick = self._ticks.get(timeout=max(0.0, deadline - time.monotonic()))
+            except queue.Empty:
+                return None
+            if tick.tick > self._last:  # the simulator re-sends a tick someone has not finished
+                self._last = tick.tick
+                return tick
 
     def tick_done(self, tick: int) -> None:
         put(self._session, self._keys.tick_done(self._participant),

@@ -169,6 +169,10 @@ class Facility:
         """Floor outlines of everything a walking robot cannot pass: walls and low equipment."""
         polys = [wall_footprint(w) for w in self.walls]
         polys += [e.footprint() for e in self.equipment if e.blocks_robot]
+        for pipe in self.pipes:
+            if pipe.height - pipe.diameter / 2 < ROBOT_CLEARANCE_HEIGHT:  # a pipe run at leg height
+                polys += [wall_footprint(Wall(pipe.id, a, b, pipe.diameter, pipe.height))
+                          for a, b in zip(pipe.points, pipe.points[1:])]
         return polys
 
     def checkpoint(self, checkpoint_id: str) -> Checkpoint:
@@ -384,7 +388,7 @@ def parse_facility(text: str, source: str = "<facility>") -> Facility:
                 isinstance(v, (int, float)) and not isinstance(v, bool) and 0 < v < 100 for v in size):
             raise r.fail(n, f"{path}.size", f"expected [length, width, height] > 0, got {size!r}", "size")
         zone = n.get("zone")
-        if zone is not None and zone not in zone_ids:
+        if zone is not None and (not isinstance(zone, str) or zone not in zone_ids):
             raise r.fail(n, f"{path}.zone", f"unknown zone {zone!r}", "zone")
         kind = r.get(n, "kind", path)
         if not isinstance(kind, str) or not ID_PATTERN.match(kind):
@@ -450,7 +454,7 @@ def parse_facility(text: str, source: str = "<facility>") -> Facility:
         circuits.append(Circuit(unique(n, path), members))
     circuit_ids = {c.id for c in circuits}
     for e, (node, path) in zip(equipment, r.items(top, "equipment", "facility")):
-        if e.circuit is not None and e.circuit not in circuit_ids:
+        if e.circuit is not None and (not isinstance(e.circuit, str) or e.circuit not in circuit_ids):
             raise r.fail(node, f"{path}.circuit", f"unknown circuit {e.circuit!r}", "circuit")
 
     return Facility(name, bounds, tuple(walls), tuple(equipment), tuple(zones), tuple(pipes),

@@ -187,6 +187,7 @@ class CheckpointVisit:
 
     def __post_init__(self) -> None:
         check_id(self.robot_id, "robot_id")
+        check_id(self.checkpoint_id, "checkpoint_id")
 
 
 @message
@@ -253,6 +254,9 @@ class RobotSimStats:
     collisions: int = bounded(0, lo=0)
     distance: float = bounded(0.0, lo=0.0)
     pose: Pose2D
+
+    def __post_init__(self) -> None:
+        check_id(self.robot_id, "robot_id")
 
 
 @message

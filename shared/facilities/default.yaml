@@ -24,6 +24,7 @@ walls:
   - {id: lab_west_a, from: [30, 32], to: [30, 34]}
   - {id: lab_west_b, from: [30, 36], to: [30, 40]}
   - {id: lab_south, from: [30, 32], to: [42, 32]}
+  - {id: lab_east, from: [42, 32], to: [42, 40]}
   # Server room: door in its south wall at x 5-7.
   - {id: server_south_a, from: [0, 33], to: [5, 33]}
   - {id: server_south_b, from: [7, 33], to: [10, 33]}
