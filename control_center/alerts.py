@@ -1,0 +1,499 @@
+"""Alerts that are never lost: ingest, receipts, incidents, escalation, webhooks, acknowledgement.
+
+Zenoh callbacks only enqueue `Alert`s; the control center's loop calls `AlertService.step(now)`
+each tick, which drains the queue in arrival order. Each alert is stored (idempotently, on its
+`alert_id`) before its `AlertReceipt` goes out, and a receipt goes out every time the alert
+arrives, so a robot whose receipt was lost gets another on its next re-send. Alerts of one
+hazard within `group_distance` metres and `group_window` seconds of an open incident are filed
+under it; otherwise they open a new one. Every change of an incident is published as an
+`IncidentUpdate`. An incident nobody acknowledged within `escalate_after` seconds becomes
+"escalated": its priority rises and, with a webhook configured, a signed POST goes out from a
+background thread (bounded queue, retries), never from the tick.
+
+Acknowledgements come from the web map, from `python -m control_center ack` over the
+`safeguard/{site}/control_center/ack` queryable, or (no control center running) straight into
+the database; `acknowledge` is thread-safe.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import json
+import logging
+import math
+import queue
+import threading
+import time
+import urllib.error
+import urllib.request
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import Any
+
+import zenoh
+
+from control_center.store import AckRow, AlertRow, AlertStore, IncidentRow
+from shared.codec import WireError
+from shared.keys import Keys
+from shared.messages import ID_PATTERN, Alert, AlertAck, AlertReceipt, IncidentUpdate
+from shared.transport import DropCounter, put, typed_handler
+
+log = logging.getLogger(__name__)
+
+GROUP_DISTANCE = 5.0
+"""Metres: an alert this close to an open incident of its hazard joins it."""
+GROUP_WINDOW = 120.0
+"""Seconds: ... if it is stamped within this long of the incident's latest alert."""
+ESCALATE_AFTER = 60.0
+"""Seconds an incident may stay unacknowledged before it is escalated."""
+MAX_OPERATOR = 64
+MAX_NOTE = 1024
+PANEL_ALERTS = 20
+"""Most alerts the web map lists."""
+VIEW_REFRESH = 1.0
+"""Seconds after which the map's view is rebuilt even if nothing changed here (a CLI ack
+written straight into the database by another process)."""
+
+
+def ack_key(keys: Keys) -> str:
+    """The control center's acknowledgement queryable."""
+    return f"{keys.prefix}/control_center/ack"
+
+
+def base_priority(severity: float) -> int:
+    """1 (low) .. 3 (high) from a severity in 0..1; escalation adds 1."""
+    return 1 + (severity >= 0.4) + (severity >= 0.7)
+
+
+def check_operator(operator: str) -> str | None:
+    """Why an operator name is unacceptable, or None."""
+    if not operator.strip():
+        return "operator name must not be empty"
+    if len(operator) > MAX_OPERATOR:
+        return f"operator name longer than {MAX_OPERATOR} characters"
+    if any(not c.isprintable() for c in operator):
+        return "operator name holds control characters"
+    return None
+
+
+def check_ack_request(alert_id: str, operator: str, note: str) -> str | None:
+    """Why an acknowledgement request is malformed, or None."""
+    if not isinstance(alert_id, str) or not ID_PATTERN.match(alert_id):
+        return f"alert id {alert_id!r} must match {ID_PATTERN.pattern}"
+    if not isinstance(operator, str):
+        return "operator must be a string"
+    problem = check_operator(operator)
+    if problem:
+        return problem
+    if not isinstance(note, str) or len(note) > MAX_NOTE:
+        return f"note must be a string of at most {MAX_NOTE} characters"
+    return None
+
+
+# ------------------------------------------------------------- webhook
+
+
+def _bytes(value: str | bytes) -> bytes:
+    return value.encode("utf-8") if isinstance(value, str) else bytes(value)
+
+
+def sign_webhook(secret: str | bytes, timestamp: str | int, body: str | bytes) -> str:
+    """Hex HMAC-SHA256 of f"{timestamp}.{body}" under `secret`."""
+    message = _bytes(str(timestamp)) + b"." + _bytes(body)
+    return hmac.new(_bytes(secret), message, hashlib.sha256).hexdigest()
+
+
+def verify_webhook(secret: str | bytes, timestamp: str | int, body: str | bytes, signature: str,
+                   now: float, tolerance_s: float = 300) -> bool:
+    """For receivers: True only if `signature` signs (timestamp, body) under `secret` and the
+    timestamp (Unix seconds) is within `tolerance_s` of `now` (replays of old requests fail)."""
+    try:
+        stamp = float(str(timestamp))
+    except ValueError:
+        return False
+    if not math.isfinite(stamp) or abs(now - stamp) > tolerance_s:
+        return False
+    if not isinstance(signature, str):
+        return False
+    return hmac.compare_digest(sign_webhook(secret, str(timestamp), body), signature.strip().lower())
+
+
+class WebhookSender:
+    """POSTs JSON events to one URL from a background thread; `send` never blocks.
+
+    Each request carries `X-SafeGuard-Timestamp` (Unix seconds) and `X-SafeGuard-Signature`
+    (`sign_webhook(secret, timestamp, body)`), re-signed on every attempt. A failed delivery is
+    retried `retries` times with exponential backoff; events beyond `max_queue` waiting are
+    dropped with a warning (and counted).
+    """
+
+    def __init__(self, url: str, secret: str | bytes, *, max_queue: int = 100, retries: int = 4,
+                 backoff: float = 0.5, timeout: float = 5.0) -> None:
+        if not url.startswith(("http://", "https://")):
+            raise ValueError(f"webhook URL {url!r} must be http:// or https://")
+        self.url, self._secret = url, _bytes(secret)
+        self.retries, self.backoff, self.timeout = retries, backoff, timeout
+        self.delivered = self.failed = self.dropped = 0
+        self._queue: queue.Queue[dict[str, Any]] = queue.Queue(maxsize=max_queue)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="webhook", daemon=True)
+        self._thread.start()
+
+    def send(self, event: dict[str, Any]) -> bool:
+        """Queue an event; False if the queue is full and it was dropped."""
+        try:
+            self._queue.put_nowait(event)
+            return True
+        except queue.Full:
+            self.dropped += 1
+            log.warning("webhook queue full; dropped %s", event.get("event"))
+            return False
+
+    def close(self, timeout: float = 2.0) -> None:
+        self._stop.set()
+        self._thread.join(timeout)
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                event = self._queue.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            body = json.dumps(event, sort_keys=True, separators=(",", ":")).encode("utf-8")
+            for attempt in range(self.retries + 1):
+                if self._post(body):
+                    self.delivered += 1
+                    break
+                if attempt == self.retries or self._stop.wait(self.backoff * 2 ** attempt):
+                    self.failed += 1
+                    log.warning("webhook %s undelivered after %d attempts", event.get("event"), attempt + 1)
+                    break
+
+    def _post(self, body: bytes) -> bool:
+        stamp = str(int(time.time()))
+        request = urllib.request.Request(self.url, data=body, method="POST", headers={
+            "Content-Type": "application/json",
+            "X-SafeGuard-Timestamp": stamp,
+            "X-SafeGuard-Signature": sign_webhook(self._secret, stamp, body),
+        })
+        try:
+            with urllib.request.urlopen(request, timeout=self.timeout) as response:  # noqa: S310 - operator's URL
+                return 200 <= response.status < 300
+        except (urllib.error.URLError, OSError, ValueError) as exc:
+            log.info("webhook POST to %s failed: %s", self.url, exc)
+            return False
+
+
+# ------------------------------------------------------------- what the map shows
+
+
+@dataclass(frozen=True)
+class AlertView:
+    """One alert as the web map lists it."""
+
+    alert_id: str
+    robot_id: str
+    stamp: float
+    hazard: str
+    severity: float
+    stage: int
+    summary: str
+    rgb_jpeg: bytes
+    thermal_jpeg: bytes
+    incident_id: str
+    status: str
+    acknowledged_by: str = ""
+
+
+@dataclass(frozen=True)
+class IncidentView:
+    """One unresolved incident as the map marks it."""
+
+    incident_id: str
+    hazard: str
+    status: str
+    position: tuple[float, float, float]
+    severity: float
+    priority: int
+    acknowledged_by: str = ""
+
+
+@dataclass(frozen=True)
+class AlertsView:
+    """The alert panel's and hazard markers' input."""
+
+    alerts: tuple[AlertView, ...] = ()
+    incidents: tuple[IncidentView, ...] = ()
+
+
+@dataclass(frozen=True)
+class AckResult:
+    """The outcome of an acknowledgement."""
+
+    ok: bool
+    message: str
+    incident_id: str = ""
+
+
+# ------------------------------------------------------------- the service
+
+
+class AlertService:
+    """Alert ingest, incident grouping, escalation and acknowledgement over one store.
+
+    Args:
+        store: the database.
+        keys: the site's keys.
+        session: where receipts, acks and incident updates go; None (the CLI's offline
+            acknowledgement) publishes nothing.
+        realtime: acknowledgement stamps are `time.time()`; under sync, the last tick's time.
+        webhook: escalations are POSTed here when given.
+    """
+
+    def __init__(self, store: AlertStore, keys: Keys, *, session: zenoh.Session | None = None,
+                 group_distance: float = GROUP_DISTANCE, group_window: float = GROUP_WINDOW,
+                 escalate_after: float = ESCALATE_AFTER, realtime: bool = True,
+                 webhook: WebhookSender | None = None) -> None:
+        self.store, self.keys, self.session = store, keys, session
+        self.group_distance, self.group_window, self.escalate_after = group_distance, group_window, escalate_after
+        self.realtime, self.webhook = realtime, webhook
+        self.drops = DropCounter()
+        self._queue: queue.SimpleQueue[Alert] = queue.SimpleQueue()
+        self._lock = threading.RLock()
+        self._now = 0.0
+        self._version = 0
+        self._view: AlertsView | None = None
+        self._view_built = -math.inf
+        self._view_version = -1
+        self._decls: list[Any] = []
+
+    # ------------------------------------------------------------- zenoh side
+
+    def attach(self, session: zenoh.Session) -> None:
+        """Subscribe to alerts and serve the ack queryable (undeclared by `close`)."""
+        self.session = session
+        self._decls += [
+            session.declare_subscriber(self.keys.alert("*"), typed_handler(Alert, self.on_alert, self.drops)),
+            session.declare_queryable(ack_key(self.keys), self._on_ack_query),
+        ]
+
+    def on_alert(self, key: str, alert: Alert) -> None:
+        """Enqueue an alert that arrived on `key` (thread-safe)."""
+        if Keys.last_chunk(key) != alert.alert_id:
+            self.drops.drop(key, WireError(f"alert_id {alert.alert_id!r} does not match the key"))
+            return
+        self._queue.put(alert)
+
+    def _on_ack_query(self, query: zenoh.Query) -> None:
+        try:
+            request = json.loads(query.payload.to_bytes()) if query.payload is not None else None
+            if not isinstance(request, dict):
+                raise ValueError("the request must be a JSON object")
+            alert_id, operator, note = request.get("alert_id"), request.get("operator"), request.get("note", "")
+            problem = check_ack_request(alert_id, operator, note)
+            result = AckResult(False, problem) if problem else self.acknowledge(alert_id, operator, note,
+                                                                                 source="cli")
+        except (ValueError, UnicodeDecodeError) as exc:
+            result = AckResult(False, f"bad request: {exc}")
+        reply = {"ok": result.ok, "message": result.message, "incident_id": result.incident_id}
+        query.reply(query.key_expr, json.dumps(reply).encode("utf-8"))
+
+    def close(self) -> None:
+        for d in self._decls:
+            d.undeclare()
+        self._decls.clear()
+        if self.webhook is not None:
+            self.webhook.close()
+
+    # ------------------------------------------------------------- loop side
+
+    def step(self, now: float) -> None:
+        """Take in every alert that arrived, then escalate what is overdue."""
+        with self._lock:
+            self._now = now
+            while True:
+                try:
+                    alert = self._queue.get_nowait()
+                except queue.Empty:
+                    break
+                self.ingest(alert, now)
+            self.escalate(now)
+
+    def ingest(self, alert: Alert, now: float) -> str:
+        """Store an alert (once), receipt it (every time) and file it; returns its incident id."""
+        with self._lock:
+            stored = self.store.alert(alert.alert_id)
+            if stored is not None:
+                self.store.count_copy(alert.alert_id)
+                self._receipt(alert.alert_id, stored.incident_id, now)
+                if stored.acknowledged_by:  # its ack may have been lost too
+                    for ack in self.store.acknowledgements(alert.alert_id)[:1]:
+                        self._publish_ack(ack)
+                return stored.incident_id
+            incident, new = self._file(alert, now)
+            if not self.store.add_alert(alert, incident, now, new):  # pragma: no cover - one writer
+                stored = self.store.alert(alert.alert_id)
+                return stored.incident_id if stored else incident.incident_id
+            log.info("alert %s (%s, %.2f, robot %s) filed under %s%s", alert.alert_id, alert.hazard,
+                     alert.severity, alert.robot_id, incident.incident_id, " (new)" if new else "")
+            self._receipt(alert.alert_id, incident.incident_id, now)
+            self._publish_incident(incident)
+            return incident.incident_id
+
+    def _file(self, alert: Alert, now: float) -> tuple[IncidentRow, bool]:
+        best: tuple[float, IncidentRow] | None = None
+        for inc in self.store.open_incidents(alert.hazard):
+            d = math.dist(inc.position[:2], alert.position[:2])
+            if d <= self.group_distance and abs(alert.stamp - inc.last_alert) <= self.group_window:
+                if best is None or d < best[0]:
+                    best = (d, inc)
+        if best is None:
+            return IncidentRow(
+                incident_id=self.store.new_incident_id(), hazard=alert.hazard, status="open",
+                position=tuple(alert.position), severity=alert.severity,  # type: ignore[arg-type]
+                priority=base_priority(alert.severity), opened=now, last_alert=alert.stamp, updated=now,
+                acknowledged_by="", escalated_at=None), True
+        inc = best[1]
+        n = len(self.store.alert_ids(inc.incident_id))
+        position = tuple((p * n + q) / (n + 1) for p, q in zip(inc.position, alert.position, strict=True))
+        severity = max(inc.severity, alert.severity)
+        return replace(inc, position=position, severity=severity,  # type: ignore[arg-type]
+                       priority=base_priority(severity) + (inc.escalated_at is not None),
+                       last_alert=max(inc.last_alert, alert.stamp), updated=now), False
+
+    def escalate(self, now: float) -> list[str]:
+        """Escalate every open, unacknowledged incident older than `escalate_after`."""
+        escalated = []
+        with self._lock:
+            for inc in self.store.open_incidents():
+                if inc.status != "open" or now - inc.opened < self.escalate_after:
+                    continue
+                inc = replace(inc, status="escalated", escalated_at=now, priority=inc.priority + 1, updated=now)
+                self.store.update_incident(inc, "incident_escalated", {
+                    "incident_id": inc.incident_id, "age_s": round(now - inc.opened, 3)})
+                log.warning("incident %s (%s) unacknowledged for %.0f s: escalated", inc.incident_id,
+                            inc.hazard, now - inc.opened)
+                update = self._publish_incident(inc)
+                escalated.append(inc.incident_id)
+                if self.webhook is not None:
+                    self.webhook.send({"event": "incident.escalated", "incident": _incident_json(update),
+                                       "site": self.keys.site})
+        return escalated
+
+    # ------------------------------------------------------------- operators
+
+    def acknowledge(self, alert_id: str, operator: str, note: str = "", *, source: str = "web",
+                    now: float | None = None) -> AckResult:
+        """Acknowledge an alert for `operator`: store it, publish `AlertAck` and the incident."""
+        problem = check_ack_request(alert_id, operator, note)
+        if problem:
+            return AckResult(False, problem)
+        operator = operator.strip()
+        with self._lock:
+            stamp = now if now is not None else (time.time() if self.realtime else self._now)
+            alert = self.store.alert(alert_id)
+            if alert is None:
+                return AckResult(False, f"no alert {alert_id}")
+            if alert.acknowledged_by:
+                return AckResult(False, f"alert {alert_id} was already acknowledged by {alert.acknowledged_by}",
+                                 alert.incident_id)
+            inc = self.store.incident(alert.incident_id)
+            if inc is not None and inc.status != "resolved":
+                inc = replace(inc, status="acknowledged", acknowledged_by=inc.acknowledged_by or operator,
+                              updated=stamp)
+            ack = AckRow(alert_id, alert.incident_id, operator, note, stamp, source)
+            if not self.store.add_ack(ack, inc):
+                return AckResult(False, f"alert {alert_id} was already acknowledged", alert.incident_id)
+            log.info("alert %s acknowledged by %s (%s)", alert_id, operator, source)
+            self._publish_ack(ack)
+            if inc is not None:
+                self._publish_incident(inc)
+            self._version += 1
+            return AckResult(True, f"alert {alert_id} acknowledged by {operator}", alert.incident_id)
+
+    # ------------------------------------------------------------- publishing
+
+    def _receipt(self, alert_id: str, incident_id: str, now: float) -> None:
+        self.store.add_receipt(alert_id, incident_id, now)
+        if self.session is not None:
+            put(self.session, self.keys.alert_receipt(alert_id),
+                AlertReceipt(alert_id=alert_id, incident_id=incident_id, stamp=now))
+
+    def _publish_ack(self, ack: AckRow) -> None:
+        if self.session is not None:
+            put(self.session, self.keys.alert_ack(ack.alert_id), AlertAck(
+                alert_id=ack.alert_id, incident_id=ack.incident_id, operator=ack.operator, note=ack.note,
+                stamp=ack.stamp))
+
+    def _publish_incident(self, inc: IncidentRow) -> IncidentUpdate:
+        self._version += 1
+        update = IncidentUpdate(
+            incident_id=inc.incident_id, hazard=inc.hazard, status=inc.status, position=inc.position,
+            severity=inc.severity, alert_ids=self.store.alert_ids(inc.incident_id)[-1024:],
+            robots=self.store.robots(inc.incident_id)[-256:], stamp=inc.updated,
+            acknowledged_by=inc.acknowledged_by)
+        if self.session is not None:
+            put(self.session, self.keys.incident(inc.incident_id), update)
+        return update
+
+    # ------------------------------------------------------------- the map's view
+
+    def view(self) -> AlertsView:
+        """What the map shows; rebuilt when something changed (or after VIEW_REFRESH s)."""
+        with self._lock:
+            fresh = time.monotonic() - self._view_built < VIEW_REFRESH
+            if self._view is not None and fresh and self._view_version == self._version:
+                return self._view
+            self._view = build_view(self.store.alerts(), self.store.open_incidents())
+            self._view_version, self._view_built = self._version, time.monotonic()
+            return self._view
+
+
+def alert_status(row: AlertRow, incident: IncidentRow | None) -> str:
+    """An alert's status: its own acknowledgement, else its incident's status."""
+    if row.acknowledged_by:
+        return "acknowledged"
+    return incident.status if incident is not None else "open"
+
+
+def sort_alerts(rows: list[AlertView]) -> list[AlertView]:
+    """Unacknowledged first; then most severe; then newest."""
+    return sorted(rows, key=lambda a: (bool(a.acknowledged_by), -a.severity, -a.stamp, a.alert_id))
+
+
+def build_view(alerts: list[AlertRow], incidents: list[IncidentRow]) -> AlertsView:
+    by_id = {i.incident_id: i for i in incidents}
+    views = [AlertView(
+        alert_id=a.alert_id, robot_id=a.robot_id, stamp=a.stamp, hazard=a.hazard, severity=a.severity,
+        stage=a.stage, summary=a.summary, rgb_jpeg=a.rgb_jpeg, thermal_jpeg=a.thermal_jpeg,
+        incident_id=a.incident_id, status=alert_status(a, by_id.get(a.incident_id)),
+        acknowledged_by=a.acknowledged_by) for a in alerts]
+    incident_views = tuple(IncidentView(
+        incident_id=i.incident_id, hazard=i.hazard, status=i.status, position=i.position, severity=i.severity,
+        priority=i.priority, acknowledged_by=i.acknowledged_by) for i in incidents)
+    return AlertsView(tuple(sort_alerts(views)[:PANEL_ALERTS]), incident_views)
+
+
+def _incident_json(update: IncidentUpdate) -> dict[str, Any]:
+    return {"incident_id": update.incident_id, "hazard": update.hazard, "status": update.status,
+            "position": list(update.position), "severity": update.severity, "alert_ids": list(update.alert_ids),
+            "robots": list(update.robots), "stamp": update.stamp, "acknowledged_by": update.acknowledged_by}
+
+
+def request_ack(session: zenoh.Session, keys: Keys, alert_id: str, operator: str, note: str,
+                timeout: float = 2.0) -> dict[str, Any] | None:
+    """Ask a running control center to acknowledge; its reply, or None if none answered."""
+    payload = json.dumps({"alert_id": alert_id, "operator": operator, "note": note}).encode("utf-8")
+    for reply in session.get(ack_key(keys), payload=payload, timeout=timeout):
+        if reply.ok is not None:
+            try:
+                answer = json.loads(reply.ok.payload.to_bytes())
+            except ValueError:
+                continue
+            if isinstance(answer, dict):
+                return answer
+    return None
+
+
+Callback = Callable[[str, str, str], AckResult]
