@@ -11,6 +11,7 @@ import dataclasses
 import math
 import types
 import typing
+from collections.abc import Callable
 from functools import cache
 from typing import Any, TypeVar
 
@@ -122,111 +123,219 @@ def decode(data: bytes, expected: type[M] | None = None) -> M:
     return _from_wire(cls, raw[_BODY_KEY], cls.__name__)
 
 
-def _to_wire(value: Any) -> Any:
-    if dataclasses.is_dataclass(value):
-        return {f.name: _to_wire(getattr(value, f.name)) for f in dataclasses.fields(value)}
-    if isinstance(value, (list, tuple)):
-        return [_to_wire(v) for v in value]
-    return value
+def _to_wire(msg: Any) -> dict[str, Any]:
+    out = {}
+    for name, convert in _encoders(type(msg)):
+        value = getattr(msg, name)
+        out[name] = convert(value) if convert else value
+    return out
 
 
 @cache
-def _hints(cls: type) -> dict[str, Any]:
-    return typing.get_type_hints(cls)
+def _encoders(cls: type) -> tuple[tuple[str, Callable[[Any], Any] | None], ...]:
+    """Per field, how to make it msgpack-ready; None where msgpack takes it as it is
+    (numbers, strings, bytes, and lists or tuples of them)."""
+    hints = typing.get_type_hints(cls)
+    return tuple((f.name, _encoder(hints[f.name])) for f in dataclasses.fields(cls))
 
 
-def _from_wire(cls: type, body: Any, path: str) -> Any:
-    if not isinstance(body, dict):
-        raise WireError(f"{path}: expected a map")
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = set(body) - set(fields)
-    if unknown:
-        raise WireError(f"{path}: unknown fields {sorted(map(str, unknown))}")
-    hints = _hints(cls)
-    kwargs = {}
-    for name, f in fields.items():
-        where = f"{path}.{name}"
-        if name not in body:
-            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
-                raise WireError(f"{where}: missing")
-            continue
-        value = _check(hints[name], body[name], where)
-        _check_bounds(f.metadata.get("bounds"), value, where)
-        kwargs[name] = value
-    try:
-        return cls(**kwargs)
-    except (TypeError, ValueError) as exc:  # __post_init__ cross-field checks
-        raise WireError(f"{path}: {exc}") from None
-
-
-def _check_bounds(bounds: Bounds | None, value: Any, where: str) -> None:
-    if bounds is None:
-        return
-    if bounds.max_len is not None and len(value) > bounds.max_len:
-        raise WireError(f"{where}: length {len(value)} exceeds {bounds.max_len}")
-    if bounds.lo is not None and value < bounds.lo:
-        raise WireError(f"{where}: {value} below {bounds.lo}")
-    if bounds.hi is not None and value > bounds.hi:
-        raise WireError(f"{where}: {value} above {bounds.hi}")
+def _encoder(hint: Any) -> Callable[[Any], Any] | None:
+    if dataclasses.is_dataclass(hint):
+        return _to_wire
+    args = [a for a in typing.get_args(hint) if a is not Ellipsis and a is not type(None)]
+    inner = [_encoder(a) for a in args]
+    if not any(inner):
+        return None
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        return lambda v: None if v is None else _to_wire(v)
+    item = inner[0]
+    return lambda v: [item(x) for x in v]
 
 
 _DEFAULT_MAX_LEN = 4096
 """Lists and strings without explicit bounds are still capped, so no message can balloon."""
 
+Validator = Callable[[Any], Any]
 
-def _check(hint: Any, value: Any, where: str) -> Any:
-    origin = typing.get_origin(hint)
-    args = typing.get_args(hint)
+
+class _Invalid(Exception):
+    """Raised inside validators; `path` grows as it unwinds, so the happy path builds no strings."""
+
+    def __init__(self, message: str) -> None:
+        super().__init__(message)
+        self.message = message
+        self.path: list[str] = []
+
+
+def _from_wire(cls: type, body: Any, path: str) -> Any:
+    try:
+        return _validator(cls)(body)
+    except _Invalid as exc:
+        raise WireError(f"{path}{''.join(reversed(exc.path))}: {exc.message}") from None
+
+
+@cache
+def _validator(hint: Any) -> Validator:
+    """A function that checks (and converts) one decoded value of type `hint`; built once per type."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
     if origin in (typing.Union, types.UnionType):
-        if value is None and type(None) in args:
-            return None
-        inner = [a for a in args if a is not type(None)]
-        errors = []
-        for a in inner:
-            try:
-                return _check(a, value, where)
-            except WireError as exc:
-                errors.append(str(exc))
-        raise WireError("; ".join(errors))
+        return _union_validator(args)
     if origin is typing.Literal:
-        if value not in args:
-            raise WireError(f"{where}: {value!r} not one of {list(args)}")
-        return value
+        def literal(value: Any) -> Any:
+            if value not in args:
+                raise _Invalid(f"{value!r} not one of {list(args)}")
+            return value
+        return literal
+    if origin is tuple and not (len(args) == 2 and args[1] is Ellipsis):
+        return _fixed_tuple_validator(tuple(_validator(a) for a in args))
     if origin in (list, tuple):
-        if not isinstance(value, list):
-            raise WireError(f"{where}: expected a list")
-        if origin is tuple and not (len(args) == 2 and args[1] is Ellipsis):
-            if len(value) != len(args):
-                raise WireError(f"{where}: expected {len(args)} items, got {len(value)}")
-            return tuple(_check(a, v, f"{where}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
-        if len(value) > _DEFAULT_MAX_LEN * 16:
-            raise WireError(f"{where}: {len(value)} items is too many")
-        items = [_check(args[0], v, f"{where}[{i}]") for i, v in enumerate(value)]
-        return tuple(items) if origin is tuple else items
+        return _list_validator(_validator(args[0]), as_tuple=origin is tuple)
     if dataclasses.is_dataclass(hint):
-        return _from_wire(hint, value, where)
-    if hint is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise WireError(f"{where}: expected a number, got {type(value).__name__}")
+        return _dataclass_validator(hint)
+    if hint in _SCALARS:
+        return _SCALARS[hint]
+    raise TypeError(f"unsupported field type {hint!r}")  # a bug in messages.py
+
+
+def _number(value: Any) -> float:
+    if type(value) is float:
         if not math.isfinite(value):
-            raise WireError(f"{where}: not finite")
+            raise _Invalid("not finite")
+        return value
+    if type(value) is int:
         return float(value)
-    if hint is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise WireError(f"{where}: expected an integer, got {type(value).__name__}")
-        return value
-    if hint is bool:
-        if not isinstance(value, bool):
-            raise WireError(f"{where}: expected a boolean")
-        return value
-    if hint is str:
-        if not isinstance(value, str):
-            raise WireError(f"{where}: expected a string")
-        if len(value) > _DEFAULT_MAX_LEN:
-            raise WireError(f"{where}: string of {len(value)} characters is too long")
-        return value
-    if hint is bytes:
-        if not isinstance(value, bytes):
-            raise WireError(f"{where}: expected bytes")
-        return value
-    raise TypeError(f"{where}: unsupported field type {hint!r}")  # a bug in messages.py
+    raise _Invalid(f"expected a number, got {type(value).__name__}")
+
+
+def _integer(value: Any) -> int:
+    if type(value) is not int:
+        raise _Invalid(f"expected an integer, got {type(value).__name__}")
+    return value
+
+
+def _boolean(value: Any) -> bool:
+    if type(value) is not bool:
+        raise _Invalid("expected a boolean")
+    return value
+
+
+def _string(value: Any) -> str:
+    if type(value) is not str:
+        raise _Invalid("expected a string")
+    if len(value) > _DEFAULT_MAX_LEN:
+        raise _Invalid(f"string of {len(value)} characters is too long")
+    return value
+
+
+def _binary(value: Any) -> bytes:
+    if type(value) is not bytes:
+        raise _Invalid("expected bytes")
+    return value
+
+
+_SCALARS: dict[type, Validator] = {float: _number, int: _integer, bool: _boolean, str: _string, bytes: _binary}
+
+
+def _union_validator(args: tuple[Any, ...]) -> Validator:
+    optional = type(None) in args
+    inner = [_validator(a) for a in args if a is not type(None)]
+
+    def union(value: Any) -> Any:
+        if value is None and optional:
+            return None
+        errors = []
+        for check in inner:
+            try:
+                return check(value)
+            except _Invalid as exc:
+                errors.append(exc.message)
+        raise _Invalid("; ".join(errors))
+    return union
+
+
+def _fixed_tuple_validator(items: tuple[Validator, ...]) -> Validator:
+    n = len(items)
+    if all(v is _number for v in items):  # points and poses: the hot case, one pass
+        def numbers(value: Any) -> tuple[float, ...]:
+            if type(value) is not list or len(value) != n:
+                raise _Invalid(f"expected a list of {n} numbers")
+            return tuple(map(_number, value))
+        return numbers
+
+    def fixed(value: Any) -> tuple[Any, ...]:
+        if type(value) is not list:
+            raise _Invalid("expected a list")
+        if len(value) != n:
+            raise _Invalid(f"expected {n} items, got {len(value)}")
+        return tuple(_at(check, v, i) for i, (check, v) in enumerate(zip(items, value)))
+    return fixed
+
+
+def _list_validator(item: Validator, as_tuple: bool) -> Validator:
+    def items(value: Any) -> list[Any] | tuple[Any, ...]:
+        if type(value) is not list:
+            raise _Invalid("expected a list")
+        if len(value) > _DEFAULT_MAX_LEN * 16:
+            raise _Invalid(f"{len(value)} items is too many")
+        i = 0
+        try:
+            out = []
+            for i, v in enumerate(value):
+                out.append(item(v))
+        except _Invalid as exc:
+            exc.path.append(f"[{i}]")
+            raise
+        return tuple(out) if as_tuple else out
+    return items
+
+
+def _at(check: Validator, value: Any, index: int) -> Any:
+    try:
+        return check(value)
+    except _Invalid as exc:
+        exc.path.append(f"[{index}]")
+        raise
+
+
+def _dataclass_validator(cls: type) -> Validator:
+    hints = typing.get_type_hints(cls)
+    fields = [(f.name, _validator(hints[f.name]), f.metadata.get("bounds"),
+               f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING)
+              for f in dataclasses.fields(cls)]
+    names = frozenset(name for name, *_ in fields)
+
+    def instance(body: Any) -> Any:
+        if type(body) is not dict:
+            raise _Invalid("expected a map")
+        if not names.issuperset(body):
+            raise _Invalid(f"unknown fields {sorted(map(str, set(body) - names))}")
+        kwargs = {}
+        for name, check, bounds, required in fields:
+            if name not in body:
+                if required:
+                    exc = _Invalid("missing")
+                    exc.path.append(f".{name}")
+                    raise exc
+                continue
+            try:
+                value = check(body[name])
+                if bounds is not None:
+                    _check_bounds(bounds, value)
+            except _Invalid as exc:
+                exc.path.append(f".{name}")
+                raise
+            kwargs[name] = value
+        try:
+            return cls(**kwargs)
+        except (TypeError, ValueError) as exc:  # __post_init__ cross-field checks
+            raise _Invalid(str(exc)) from None
+    return instance
+
+
+def _check_bounds(bounds: Bounds, value: Any) -> None:
+    if bounds.max_len is not None and len(value) > bounds.max_len:
+        raise _Invalid(f"length {len(value)} exceeds {bounds.max_len}")
+    if bounds.lo is not None and value < bounds.lo:
+        raise _Invalid(f"{value} below {bounds.lo}")
+    if bounds.hi is not None and value > bounds.hi:
+        raise _Invalid(f"{value} above {bounds.hi}")
