@@ -7,18 +7,29 @@ subparsers.
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
 import logging
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import zenoh
 
+from control_center.alerts import (
+    ESCALATE_AFTER, GROUP_DISTANCE, GROUP_WINDOW, AlertService, check_ack_request, request_ack,
+)
 from control_center.center import CenterConfig, ControlCenter, with_default_listen
+from control_center.store import DEFAULT_DB, AlertStore, StoreError
 from shared.facility import FacilityError
-from shared.keys import DEFAULT_SITE
-from shared.transport import add_transport_args, transport_from_args
+from shared.keys import DEFAULT_SITE, Keys
+from shared.transport import add_transport_args, open_session, transport_from_args
+
+DEFAULT_CENTER = "tcp/127.0.0.1:7447"
+"""Where `ack` looks for a running control center when given no --connect."""
 
 
 def build_parser() -> tuple[argparse.ArgumentParser, frozenset[str]]:
@@ -36,27 +47,152 @@ def build_parser() -> tuple[argparse.ArgumentParser, frozenset[str]]:
                      help="follow the simulator's ticks as sync participant control_center")
     run.add_argument("--seed", type=int, default=0, help="seed of the patrol planner")
     run.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+    run.add_argument("--db", default=DEFAULT_DB, metavar="PATH", help="SQLite file of alerts and incidents")
+    run.add_argument("--escalate-after", type=float, default=ESCALATE_AFTER, metavar="S",
+                     help="seconds an incident may stay unacknowledged before it is escalated")
+    run.add_argument("--group-distance", type=float, default=GROUP_DISTANCE, metavar="M",
+                     help="alerts of one hazard this close to an open incident join it")
+    run.add_argument("--group-window", type=float, default=GROUP_WINDOW, metavar="S",
+                     help="... if within this many seconds of its latest alert")
+    run.add_argument("--webhook-url", default=None, metavar="URL", help="POST escalations here")
+    run.add_argument("--webhook-secret-file", default=None, metavar="FILE",
+                     help="file holding the webhook's HMAC secret (required with --webhook-url)")
     add_transport_args(run, default_mode="router")
     run.set_defaults(func=cmd_run)
+
+    alerts = sub.add_parser("alerts", help="list the alerts in the database")
+    alerts.add_argument("--db", default=DEFAULT_DB, metavar="PATH")
+    alerts.add_argument("--json", action="store_true", help="one JSON array instead of a table")
+    alerts.set_defaults(func=cmd_alerts)
+
+    ack = sub.add_parser("ack", help="acknowledge an alert")
+    ack.add_argument("alert_id")
+    ack.add_argument("--operator", required=True, help="who acknowledges")
+    ack.add_argument("--note", default="", help="what to record with it")
+    ack.add_argument("--db", default=DEFAULT_DB, metavar="PATH",
+                     help="written directly when no control center answers")
+    ack.add_argument("--site", default=DEFAULT_SITE)
+    ack.add_argument("--timeout", type=float, default=2.0, help="seconds to wait for a control center")
+    add_transport_args(ack, default_mode="peer")
+    ack.set_defaults(func=cmd_ack)
     return parser, frozenset(sub.choices)
+
+
+def cmd_alerts(args: argparse.Namespace) -> int:
+    """Print the alerts, oldest first."""
+    if not Path(args.db).exists():
+        print(f"alerts: no database at {args.db}", file=sys.stderr)
+        return 2
+    try:
+        with AlertStore(args.db) as store:
+            rows, incidents = store.alerts(), {i.incident_id: i for i in store.incidents()}
+    except StoreError as exc:
+        print(f"alerts: {exc}", file=sys.stderr)
+        return 2
+    records = []
+    for a in rows:
+        inc = incidents.get(a.incident_id)
+        status = "acknowledged" if a.acknowledged_by else (inc.status if inc else "open")
+        records.append({"alert_id": a.alert_id, "stamp": a.stamp, "hazard": a.hazard, "severity": a.severity,
+                        "stage": a.stage, "robot_id": a.robot_id, "incident_id": a.incident_id,
+                        "status": status, "acknowledged_by": a.acknowledged_by, "summary": a.summary})
+    if args.json:
+        print(json.dumps(records, indent=1))
+        return 0
+    if not records:
+        print("no alerts")
+        return 0
+    print(f"{'alert':<20} {'time':<19} {'hazard':<8} {'sev':>4} {'robot':<10} {'incident':<10} "
+          f"{'status':<12} acknowledged by")
+    for r in records:
+        print(f"{r['alert_id']:<20} {_when(r['stamp']):<19} {r['hazard']:<8} {r['severity']:>4.2f} "
+              f"{r['robot_id']:<10} {r['incident_id']:<10} {r['status']:<12} {r['acknowledged_by'] or '-'}")
+    return 0
+
+
+def _when(stamp: float) -> str:
+    # Real-time stamps are Unix time; sync runs stamp simulation seconds.
+    if stamp > 1e8:
+        return time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(stamp))
+    return f"{stamp:.1f} s (sim)"
+
+
+def cmd_ack(args: argparse.Namespace) -> int:
+    """Acknowledge through a running control center, else straight into the database."""
+    problem = check_ack_request(args.alert_id, args.operator, args.note)
+    if problem:
+        print(f"ack: {problem}", file=sys.stderr)
+        return 2
+    try:
+        keys = Keys(args.site)
+        transport = transport_from_args(args)
+    except (ValueError, OSError) as exc:
+        print(f"ack: {exc}", file=sys.stderr)
+        return 2
+    if not transport.connect and not transport.config_file:
+        transport = dataclasses.replace(transport, connect=(DEFAULT_CENTER,))
+    answer = None
+    try:
+        with open_session(transport) as session:
+            answer = request_ack(session, keys, args.alert_id, args.operator, args.note, timeout=args.timeout)
+    except zenoh.ZError as exc:
+        print(f"ack: no zenoh network ({exc})", file=sys.stderr)
+    if answer is not None:
+        print(f"ack: control center: {answer.get('message', '')}")
+        return 0 if answer.get("ok") else 1
+    if not Path(args.db).exists():
+        print(f"ack: no control center answered and there is no database at {args.db}", file=sys.stderr)
+        return 1
+    try:
+        with AlertStore(args.db) as store:
+            result = AlertService(store, keys, session=None).acknowledge(
+                args.alert_id, args.operator, args.note, source="cli-offline")
+    except StoreError as exc:
+        print(f"ack: {exc}", file=sys.stderr)
+        return 2
+    if not result.ok:
+        print(f"ack: {result.message}", file=sys.stderr)
+        return 1
+    print(f"ack: no control center answered; wrote to {args.db} directly (robots learn of it only "
+          f"from a running control center): {result.message}")
+    return 0
 
 
 def cmd_run(args: argparse.Namespace) -> int:
     """Run until SIGINT or SIGTERM."""
     logging.basicConfig(level=args.log_level, format="%(asctime)s %(name)s %(levelname)s: %(message)s")
     logging.getLogger("websockets").setLevel(logging.WARNING)  # one line per browser tab otherwise
+    secret = b""
+    if args.webhook_url:
+        if not args.webhook_secret_file:
+            print("control center: --webhook-url needs --webhook-secret-file", file=sys.stderr)
+            return 2
+        try:
+            secret = Path(args.webhook_secret_file).read_bytes().strip()
+        except OSError as exc:
+            print(f"control center: cannot read the webhook secret: {exc}", file=sys.stderr)
+            return 2
+        if not secret:
+            print("control center: the webhook secret file is empty", file=sys.stderr)
+            return 2
+    if args.escalate_after <= 0 or args.group_distance <= 0 or args.group_window <= 0:
+        print("control center: --escalate-after, --group-distance and --group-window must be positive",
+              file=sys.stderr)
+        return 2
     config = CenterConfig(
         facility=args.facility, site=args.site,
         transport=with_default_listen(transport_from_args(args)),
         sync=args.sync, seed=args.seed, headless=args.headless,
-        ui_host=args.ui_host, ui_port=args.ui_port,
+        ui_host=args.ui_host, ui_port=args.ui_port, db=args.db, escalate_after=args.escalate_after,
+        group_distance=args.group_distance, group_window=args.group_window,
+        webhook_url=args.webhook_url, webhook_secret=secret,
     )
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     try:
         center = ControlCenter(config)
-    except (FacilityError, zenoh.ZError, OSError) as exc:
+    except (FacilityError, zenoh.ZError, OSError, StoreError, ValueError) as exc:
         print(f"control center: cannot start: {exc}", file=sys.stderr)
         return 2
     with center:

@@ -17,9 +17,11 @@ from typing import TYPE_CHECKING
 
 import zenoh
 
+from control_center.alerts import ESCALATE_AFTER, GROUP_DISTANCE, GROUP_WINDOW, AlertService, WebhookSender
 from control_center.patrol import PatrolPlanner
 from control_center.registry import STATE_TIMEOUT, FleetRegistry
 from control_center.snapshot import FleetSnapshot, RobotView
+from control_center.store import DEFAULT_DB, AlertStore
 from shared.clock import Clock, RealtimeClock, SyncClock
 from shared.facility import Facility, load_facility
 from shared.keys import CONTROL_CENTER, DEFAULT_SITE, Keys
@@ -51,6 +53,12 @@ class CenterConfig:
         headless: no web map.
         ui_host: interface the web map serves on.
         ui_port: TCP port the web map serves on.
+        db: the SQLite file of alerts and incidents.
+        group_distance: metres within which alerts of one hazard join an open incident.
+        group_window: seconds within which they must follow its latest alert.
+        escalate_after: seconds an incident may stay unacknowledged.
+        webhook_url: escalations are POSTed here, signed with `webhook_secret`.
+        webhook_secret: the HMAC key of the webhook.
     """
 
     facility: str = "default"
@@ -61,6 +69,12 @@ class CenterConfig:
     headless: bool = False
     ui_host: str = "127.0.0.1"
     ui_port: int = 8080
+    db: str = DEFAULT_DB
+    group_distance: float = GROUP_DISTANCE
+    group_window: float = GROUP_WINDOW
+    escalate_after: float = ESCALATE_AFTER
+    webhook_url: str | None = None
+    webhook_secret: bytes = b""
 
 
 class ControlCenter:
@@ -76,16 +90,29 @@ class ControlCenter:
         self.facility = facility or load_facility(config.facility)
         self.keys = Keys(config.site)
         self.planner = PatrolPlanner(self.facility, seed=config.seed)
-        self.session: zenoh.Session = open_session(config.transport)
+        self.store = AlertStore(config.db)
         try:
+            self.session: zenoh.Session = open_session(config.transport)
+        except BaseException:
+            self.store.close()
+            raise
+        try:
+            webhook = (WebhookSender(config.webhook_url, config.webhook_secret) if config.webhook_url else None)
+            self.alerts = AlertService(self.store, self.keys, group_distance=config.group_distance,
+                                       group_window=config.group_window, escalate_after=config.escalate_after,
+                                       realtime=not config.sync, webhook=webhook)
+            self.alerts.attach(self.session)
             self.registry = FleetRegistry(self.keys, state_timeout=None if config.sync else STATE_TIMEOUT,
                                           lockstep=config.sync)
             self.registry.attach(self.session)
             self.clock: Clock = (SyncClock(self.session, self.keys, CONTROL_CENTER) if config.sync
                                  else RealtimeClock(REALTIME_TICK))
             self.webmap: WebMap | None = None if config.headless else _open_webmap(self.facility, config)
+            if self.webmap is not None:
+                self.webmap.on_acknowledge(lambda a, o, n: self.alerts.acknowledge(a, o, n, source="web"))
         except BaseException:
             self.session.close()  # its declarations go with it
+            self.store.close()
             raise
         # Task ids must differ from a previous control center's, or a robot still running an
         # old task with the same id would ignore the new one; sync runs stay reproducible.
@@ -122,8 +149,10 @@ class ControlCenter:
         if update.membership_changed:
             self._replan(now)
         self._heal(now)
+        self.alerts.step(now)
         if self.webmap is not None:
             self.webmap.show(self._snapshot(now))
+            self.webmap.show_alerts(self.alerts.view())
 
     def _replan(self, now: float) -> None:
         live = self.registry.live
@@ -171,8 +200,10 @@ class ControlCenter:
         if self.webmap is not None:
             self.webmap.close()
         self.clock.close()
+        self.alerts.close()
         self.registry.close()
         self.session.close()
+        self.store.close()
 
 
 def _open_webmap(facility: Facility, config: CenterConfig) -> WebMap:

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import zenoh
 
+from robot_agent.action.alerts import AlertSender
 from robot_agent.action.locomotion import make_locomotion
 from robot_agent.decision.patrol import Patrol
 from robot_agent.perception.depth import DepthDecodeError, obstacle_points
@@ -57,6 +58,7 @@ class AgentConfig:
         grid_resolution: planning grid cell size, metres.
         inflation_margin: clearance kept beyond the body radius by the global planner, metres.
         locomotion: locomotion backend name.
+        state_dir: the alert sequence number and outbox; None: ~/.cache/safeguard/{robot_id}.
     """
 
     robot_id: str
@@ -69,6 +71,7 @@ class AgentConfig:
     grid_resolution: float = 0.1
     inflation_margin: float = 0.15
     locomotion: str = "kinematic"
+    state_dir: str | None = None
 
     @property
     def period(self) -> float:
@@ -135,6 +138,7 @@ class Agent:
         self.navigator = Navigator(self.layer, mppi)
         self.patrol = Patrol(facility)
         self.locomotion = make_locomotion(config.locomotion, session, keys, config.robot_id)
+        self.alerts = AlertSender(session, keys, config.robot_id, state_dir=config.state_dir)
         self.visits: list[CheckpointVisit] = []
         self.drops = DropCounter()
         self._inbox = inbox = _Inbox(lockstep=config.sync)
@@ -162,6 +166,7 @@ class Agent:
         if tick.sync and not self._inbox.wait_sensors(tick.sensors, now, SENSOR_WAIT_S):
             log.warning("tick %d: sensor data %s did not arrive", tick.tick, tick.sensors)
         odom, frame, task = self._inbox.take(now)
+        self.alerts.pump(now)
         if task is not None and task.robot_id == self.config.robot_id and task.task_id != self.patrol.task_id:
             unknown = self.patrol.assign(task, now)
             if unknown:
@@ -224,6 +229,7 @@ class Agent:
 
     def close(self) -> None:
         self.locomotion.command(0.0, 0.0, 0.0, 0.0)
+        self.alerts.close()
         self._token.undeclare()
         self._state_pub.undeclare()
         for sub in self._subs:
@@ -249,6 +255,7 @@ def parse_args(argv: list[str] | None = None) -> tuple[AgentConfig, argparse.Nam
     p.add_argument("--sync", action="store_true", help="follow the simulator's ticks")
     p.add_argument("--control-rate", type=float, default=20.0, help="Hz")
     p.add_argument("--locomotion", choices=("kinematic",), default="kinematic")
+    p.add_argument("--state-dir", default=None, help="alert outbox and sequence (default ~/.cache/safeguard/ID)")
     add_transport_args(p)
     args = p.parse_args(argv)
     try:
@@ -259,7 +266,8 @@ def parse_args(argv: list[str] | None = None) -> tuple[AgentConfig, argparse.Nam
     if not 1.0 <= args.control_rate <= 200.0:
         p.error("--control-rate must be within 1..200 Hz")
     return AgentConfig(robot_id=args.id, facility=args.facility, site=args.site, seed=args.seed,
-                       sync=args.sync, control_rate=args.control_rate, locomotion=args.locomotion), args
+                       sync=args.sync, control_rate=args.control_rate, locomotion=args.locomotion,
+                       state_dir=args.state_dir), args
 
 
 def main(argv: list[str] | None = None) -> int:
