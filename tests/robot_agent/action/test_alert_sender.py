@@ -1,0 +1,81 @@
+"""The robot's AlertSender against a real AlertService over a real zenoh link: ids survive
+restarts, the outbox survives an absent control center, receipts drain it, acks come back."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from control_center.alerts import AlertService
+from control_center.store import AlertStore
+from robot_agent.action.alerts import AlertSender
+from shared.keys import Keys
+from shared.transport import TransportConfig, open_session
+from tests.support import procs
+
+
+@pytest.fixture
+def link():
+    port = procs.free_port()
+    center = open_session(TransportConfig(mode="peer", listen=(f"tcp/127.0.0.1:{port}",)))
+    robot = open_session(TransportConfig(mode="peer", connect=(f"tcp/127.0.0.1:{port}",)))
+    yield center, robot
+    robot.close()
+    center.close()
+
+
+def _until(predicate, step, timeout: float = 15.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        step()
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def test_outbox_sequence_receipts_and_acks(link, tmp_path):
+    center_session, robot_session = link
+    keys, state = Keys(), tmp_path / "state"
+    sender = AlertSender(robot_session, keys, "g1_0", state_dir=state)
+    assert not state.exists()  # nothing on disk until an alert is raised
+    first = sender.raise_alert("fire", (1.0, 2.0, 0.0), stamp=time.time(), severity=0.7, summary="flames")
+    second = sender.raise_alert("smoke", (9.0, 2.0, 0.0), stamp=time.time())
+    assert (first, second) == ("g1_0-1", "g1_0-2")
+    assert sorted(p.name for p in (state / "outbox").iterdir()) == ["g1_0-1.msgpack", "g1_0-2.msgpack"]
+    sender.close()
+
+    # A restarted robot continues the numbering and still holds both alerts.
+    acks = []
+    sender = AlertSender(robot_session, keys, "g1_0", state_dir=state, on_ack=acks.append)
+    assert sender.unreceipted == ["g1_0-1", "g1_0-2"]
+    third = sender.raise_alert("fire", (1.5, 2.0, 0.0), stamp=time.time())
+    assert third == "g1_0-3"
+
+    with AlertStore(tmp_path / "c.db") as store:
+        service = AlertService(store, keys)
+        service.attach(center_session)
+        try:
+            def step() -> None:
+                service.step(time.time())
+                sender.pump(time.time())
+            assert _until(lambda: not sender.unreceipted, step), f"still waiting: {sender.unreceipted}"
+            assert list((state / "outbox").glob("*.msgpack")) == []
+            assert sorted(sender.receipts) == ["g1_0-1", "g1_0-2", "g1_0-3"]
+            assert sender.receipts["g1_0-1"].incident_id == sender.receipts["g1_0-3"].incident_id
+            assert service.acknowledge("g1_0-3", "Ada", "coming").ok
+            assert _until(lambda: bool(acks), step)
+            assert (acks[0].alert_id, acks[0].operator, acks[0].note) == ("g1_0-3", "Ada", "coming")
+            assert sender.acks["g1_0-3"] == acks[0]
+        finally:
+            service.close()
+    sender.close()
+    assert (state / "next_seq").read_text().strip() == "4"
+
+
+def test_other_robots_receipts_are_ignored(link, tmp_path):
+    _center, robot_session = link
+    sender = AlertSender(robot_session, Keys(), "g1", state_dir=tmp_path)
+    assert sender._own.match("g1-7") and not sender._own.match("g1-0-7") and not sender._own.match("g1_0-7")
+    sender.close()
