@@ -4,6 +4,13 @@ The control center's loop hands the map a `FleetSnapshot` each tick (`WebMap.sho
 swaps a reference); a render thread wakes at most `max_rate` times a second and pushes to viser
 only the scene nodes whose content changed. Viser serves the page and the websocket on its own
 threads, so a slow browser never slows the tick loop.
+
+Alerts arrive the same way (`WebMap.show_alerts`, an `AlertsView`): the Alerts panel lists
+them, unacknowledged and most severe first, each with its evidence, operator and note inputs
+and an Acknowledge button; hazard markers on the plant sit at each unresolved incident, sized
+by severity, coloured by hazard and labelled ESCALATED when escalated. Viser's GUI state is the
+server's, so every connected browser sees the same panel, and an acknowledgement made anywhere
+(another browser, the CLI) shows in all of them.
 """
 
 from __future__ import annotations
@@ -14,11 +21,13 @@ import logging
 import math
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 import viser
 
+from control_center.alerts import AckResult, AlertsView, AlertView, IncidentView
 from control_center.floorplan import (
     CheckpointMarker,
     Rgb,
@@ -45,6 +54,33 @@ PANEL_WIDTH = 560
 PATH_RATE = 2.0
 """Most path updates per robot per second."""
 ROBOT_RADIUS = 0.3
+HAZARD_COLOURS: dict[str, Rgb] = {
+    "fire": (255, 59, 48), "smoke": (160, 160, 170), "thermal": (255, 149, 0),
+    "intruder": (175, 82, 222), "fall": (255, 204, 0), "other": (90, 200, 250),
+}
+EVIDENCE_WIDTH = 240
+"""Pixels: evidence images are scaled down to this width for the panel."""
+AckCallback = Callable[[str, str, str], AckResult]
+
+
+@dataclass
+class _AlertRow:
+    folder: viser.GuiFolderHandle
+    text: viser.GuiMarkdownHandle
+    operator: viser.GuiInputHandle
+    note: viser.GuiInputHandle
+    button: viser.GuiButtonHandle
+    error: viser.GuiMarkdownHandle
+    images: list[viser.GuiImageHandle]
+    content: str = ""
+    acknowledged: bool = False
+
+
+@dataclass
+class _HazardNodes:
+    disc: viser.MeshHandle
+    label: viser.LabelHandle
+    key: tuple = ()
 
 
 @dataclass
@@ -71,6 +107,14 @@ class _WebMapState:
     wake: threading.Event = field(default_factory=threading.Event)
     stop: threading.Event = field(default_factory=threading.Event)
     thread: threading.Thread | None = None
+    alerts_folder: viser.GuiFolderHandle | None = None
+    alerts_summary: viser.GuiMarkdownHandle | None = None
+    alert_rows: dict[str, _AlertRow] = field(default_factory=dict)
+    hazards: dict[str, _HazardNodes] = field(default_factory=dict)
+    pending_alerts: AlertsView | None = None
+    shown_alerts: AlertsView | None = None
+    on_ack: AckCallback | None = None
+    lock: threading.Lock = field(default_factory=threading.Lock)
 
 
 class WebMap:
@@ -101,9 +145,12 @@ class WebMap:
         with server.gui.add_folder("Fleet"):
             summary = server.gui.add_markdown("Waiting for robots...")
             status = server.gui.add_markdown("")
+        with server.gui.add_folder("Alerts") as alerts_folder:
+            alerts_summary = server.gui.add_markdown("_No alerts._")
         with server.gui.add_folder("Legend", expand_by_default=True):
             server.gui.add_html(legend_html(facility))
-        self._state = _WebMapState(server, markers, status, summary)
+        self._state = _WebMapState(server, markers, status, summary, alerts_folder=alerts_folder,
+                                   alerts_summary=alerts_summary)
         self._state.thread = threading.Thread(target=self._render_loop, name="webmap", daemon=True)
         self._state.thread.start()
 
@@ -117,6 +164,16 @@ class WebMap:
         """Hand over the latest snapshot; returns at once, the render thread draws it."""
         self._state.pending = snapshot
         self._state.wake.set()
+
+    def show_alerts(self, view: AlertsView) -> None:
+        """Hand over the latest alerts and incidents; returns at once."""
+        if view is not self._state.pending_alerts:
+            self._state.pending_alerts = view
+            self._state.wake.set()
+
+    def on_acknowledge(self, callback: AckCallback) -> None:
+        """Call `callback(alert_id, operator, note)` when an operator clicks Acknowledge."""
+        self._state.on_ack = callback
 
     def close(self) -> None:
         """Stop rendering and shut the viser server down."""
@@ -142,10 +199,15 @@ class WebMap:
             st.wake.wait()
             st.wake.clear()
             snapshot, started = st.pending, time.monotonic()
-            if snapshot is None or st.stop.is_set():
+            if st.stop.is_set():
                 continue
             try:
-                self._render(snapshot)
+                if snapshot is not None:
+                    self._render(snapshot)
+                alerts = st.pending_alerts
+                if alerts is not None and alerts is not st.shown_alerts:
+                    self._render_alerts(alerts)
+                    st.shown_alerts = alerts
             except (RuntimeError, ValueError) as exc:  # a closing server, a bad value
                 log.warning("web map update failed: %s", exc)
             st.stop.wait(max(0.0, self._period - (time.monotonic() - started)))
@@ -216,6 +278,154 @@ class WebMap:
         path = scene.add_line_segments(f"/paths/{robot_id}", np.zeros((1, 2, 3), np.float32),
                                        colour, thickness=0.2, visible=False)
         return _RobotNodes(frame, label, path)
+
+
+    # ------------------------------------------------------------- alerts
+
+    def _render_alerts(self, view: AlertsView) -> None:
+        st = self._state
+        with st.lock, st.server.atomic():
+            shown = {a.alert_id for a in view.alerts}
+            for gone in sorted(set(st.alert_rows) - shown):
+                st.alert_rows.pop(gone).folder.remove()
+            for order, alert in enumerate(view.alerts):
+                row = st.alert_rows.get(alert.alert_id)
+                if row is None:
+                    row = st.alert_rows[alert.alert_id] = self._add_alert_row(alert)
+                row.folder.order = 10 + order
+                content = _alert_markdown(alert)
+                if content != row.content:
+                    row.text.content = content
+                    row.content = content
+                acknowledged = bool(alert.acknowledged_by)
+                if acknowledged != row.acknowledged:
+                    row.button.disabled = acknowledged
+                    row.operator.disabled = row.note.disabled = acknowledged
+                    if acknowledged:
+                        row.error.content = ""
+                    row.acknowledged = acknowledged
+            open_count = sum(1 for a in view.alerts if not a.acknowledged_by)
+            escalated = sum(1 for i in view.incidents if i.status == "escalated")
+            summary = (f"**{len(view.alerts)}** alerts, **{open_count}** unacknowledged, "
+                       f"**{len(view.incidents)}** open incidents"
+                       + (f", **{escalated} ESCALATED**" if escalated else "")) if view.alerts else "_No alerts._"
+            if st.alerts_summary is not None and st.alerts_summary.content != summary:
+                st.alerts_summary.content = summary
+            live = {i.incident_id for i in view.incidents}
+            for gone in sorted(set(st.hazards) - live):
+                nodes = st.hazards.pop(gone)
+                nodes.disc.remove()
+                nodes.label.remove()
+            for inc in view.incidents:
+                self._render_hazard(inc)
+
+    def _add_alert_row(self, alert: AlertView) -> _AlertRow:
+        gui = self._state.server.gui
+        assert self._state.alerts_folder is not None
+        with self._state.alerts_folder, gui.add_folder(f"{alert.hazard.upper()} · {alert.alert_id}") as folder:
+            text = gui.add_markdown("")
+            images = []
+            for jpeg in (alert.rgb_jpeg, alert.thermal_jpeg):
+                pixels = _decode_jpeg(jpeg)
+                if pixels is not None:
+                    images.append(gui.add_image(pixels, format="jpeg"))
+            operator = gui.add_text("Operator", "", hint="your name, required to acknowledge")
+            note = gui.add_text("Note", "")
+            button = gui.add_button("Acknowledge", color="red")
+            error = gui.add_markdown("")
+        row = _AlertRow(folder, text, operator, note, button, error, images)
+        alert_id = alert.alert_id
+
+        @button.on_click
+        def _(event: viser.GuiEvent) -> None:
+            self._acknowledge_clicked(alert_id, row, event)
+
+        return row
+
+    def _acknowledge_clicked(self, alert_id: str, row: _AlertRow, event: viser.GuiEvent) -> None:
+        operator, note = row.operator.value.strip(), row.note.value
+        if not operator:
+            row.error.content = "**Error:** type your operator name before acknowledging."
+            if event.client is not None:
+                event.client.add_notification("Not acknowledged", "Type your operator name first.",
+                                              color="red", auto_close_seconds=5.0)
+            return
+        callback = self._state.on_ack
+        if callback is None:
+            row.error.content = "**Error:** acknowledgement is not available."
+            return
+        result = callback(alert_id, operator, note)
+        if result.ok:
+            row.error.content = ""
+            row.button.disabled = True
+            # The next view shows "acknowledged by"; until then, say so here.
+            row.text.content = row.content = row.content + f"\n\n**acknowledged by {operator}**"
+        else:
+            row.error.content = f"**Error:** {result.message}"
+
+    def _render_hazard(self, inc: IncidentView) -> None:
+        st = self._state
+        key = (inc.position, round(inc.severity, 2), inc.status, inc.hazard)
+        nodes = st.hazards.get(inc.incident_id)
+        if nodes is not None and nodes.key == key:
+            return
+        if nodes is not None:
+            nodes.disc.remove()
+            nodes.label.remove()
+        x, y, _z = inc.position
+        colour = HAZARD_COLOURS.get(inc.hazard, HAZARD_COLOURS["other"])
+        root = f"/hazards/{inc.incident_id}"
+        disc = st.server.scene.add_cylinder(f"{root}/disc", radius=hazard_radius(inc.severity), height=0.06,
+                                            color=colour, opacity=0.75, position=(x, y, 0.05),
+                                            cast_shadow=False)
+        label = st.server.scene.add_label(f"{root}/label", hazard_label(inc), position=(x, y, 2.2),
+                                          anchor="bottom-center", font_screen_scale=1.0)
+        st.hazards[inc.incident_id] = _HazardNodes(disc, label, key)
+
+
+def hazard_radius(severity: float) -> float:
+    """Metres: a hazard marker's radius grows with severity."""
+    return 0.8 + 2.2 * max(0.0, min(1.0, severity))
+
+
+def hazard_label(inc: IncidentView) -> str:
+    text = f"{inc.hazard} {inc.severity:.0%} · {inc.incident_id}"
+    if inc.status == "escalated":
+        text = f"ESCALATED · {text}"
+    elif inc.status == "acknowledged":
+        text += f" · ack {inc.acknowledged_by}"
+    return text
+
+
+def _alert_markdown(a: AlertView) -> str:
+    stage = f" · stage {a.stage}" if a.stage else ""
+    if a.acknowledged_by:
+        status = f"**acknowledged by {a.acknowledged_by}**"
+    elif a.status == "escalated":
+        status = "**ESCALATED** (unacknowledged)"
+    else:
+        status = f"**{a.status}**"
+    when = (f"{a.stamp:.1f} s (sim)" if a.stamp < 1e8 else time.strftime("%H:%M:%S", time.localtime(a.stamp)))
+    summary = a.summary.replace("|", "/") or "_no summary_"
+    return (f"**{a.hazard}** · severity {a.severity:.0%}{stage} · robot **{a.robot_id}** · {when}  \n"
+            f"{summary}  \nincident {a.incident_id} · {status}")
+
+
+def _decode_jpeg(data: bytes) -> np.ndarray | None:
+    """Pixels of a JPEG scaled to EVIDENCE_WIDTH, or None if empty or undecodable."""
+    if not data:
+        return None
+    try:
+        from PIL import Image  # viser depends on it
+
+        with Image.open(io.BytesIO(data)) as im:
+            im = im.convert("RGB")
+            if im.width > EVIDENCE_WIDTH:
+                im = im.resize((EVIDENCE_WIDTH, max(1, round(im.height * EVIDENCE_WIDTH / im.width))))
+            return np.asarray(im)
+    except (OSError, ValueError) as exc:
+        log.info("evidence image not shown: %s", exc)
+        return None
 
 
 def visit_colour(now: float, visited: float | None) -> Rgb:

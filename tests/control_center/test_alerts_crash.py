@@ -44,7 +44,7 @@ SENDER = textwrap.dedent("""
             if raised == count and not sender.unreceipted:
                 print("DRAINED", flush=True)
                 break
-            time.sleep(0.1)
+            time.sleep(0.03)
         else:
             print(f"STUCK {sender.unreceipted}", flush=True)
         sender.close()

@@ -1,0 +1,112 @@
+"""The alert panel in two real headless Chromium contexts: an alert appears in both, one operator
+acknowledges it, the other browser sees who did, the ack is in SQLite and on the wire.
+
+Needs Python playwright and a system Chromium at /usr/bin/chromium; skipped otherwise. It
+never downloads browsers.
+"""
+
+from __future__ import annotations
+
+import io
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from control_center.store import AlertStore
+from shared.keys import Keys
+from shared.messages import Alert, AlertAck, AlertReceipt
+from shared.transport import DropCounter, put, typed_handler
+
+pytestmark = pytest.mark.slow
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-background-networking", "--disable-component-update",
+                 "--no-first-run", "--disable-gpu"]
+
+sync_api = pytest.importorskip("playwright.sync_api", reason="Python playwright is not installed")
+if not CHROMIUM.exists():
+    pytest.skip(f"no Chromium at {CHROMIUM} (apt-get install chromium)", allow_module_level=True)
+
+
+def _jpeg() -> bytes:
+    from PIL import Image
+
+    out = io.BytesIO()
+    Image.new("RGB", (64, 48), (255, 80, 0)).save(out, format="JPEG")
+    return out.getvalue()
+
+
+def test_two_browsers_see_one_acknowledgement(start_center, connect, free_port, wait_until, tmp_path):
+    zenoh_port, ui_port, db = free_port(), free_port(), tmp_path / "ui.db"
+    center = start_center("--mode", "peer", "--listen", f"tcp/127.0.0.1:{zenoh_port}",
+                          "--ui-port", str(ui_port), "--db", str(db))
+    url = center.wait_for_line("control center map:").split(": ", 1)[1].strip()
+    session, keys = connect(zenoh_port), Keys()
+    drops = DropCounter()
+    receipts: list[AlertReceipt] = []
+    acks: list[AlertAck] = []
+    subs = [session.declare_subscriber(keys.alert_receipt("g1_2-1"),
+                                       typed_handler(AlertReceipt, lambda _k, m: receipts.append(m), drops)),
+            session.declare_subscriber(keys.alert_ack("g1_2-1"),
+                                       typed_handler(AlertAck, lambda _k, m: acks.append(m), drops))]
+    alert = Alert(alert_id="g1_2-1", robot_id="g1_2", stamp=time.time(), hazard="fire", severity=0.8, stage=2,
+                  position=(20.0, 10.0, 0.5), summary="flames at the paint line", rgb_jpeg=_jpeg())
+    stop = threading.Event()
+
+    def send_until_receipted() -> None:  # what a robot's AlertSender does
+        while not stop.is_set() and not receipts:
+            put(session, keys.alert(alert.alert_id), alert)
+            stop.wait(0.5)
+
+    sender = threading.Thread(target=send_until_receipted, daemon=True)
+    sender.start()
+    try:
+        wait_until(lambda: bool(receipts), what="the alert's receipt")
+        with sync_api.sync_playwright() as pw:
+            browser = pw.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_ARGS)
+            try:
+                pages = []
+                for _ in range(2):
+                    page = browser.new_context(viewport={"width": 1000, "height": 800}).new_page()
+                    page.goto(url, wait_until="load", timeout=30_000)
+                    pages.append(page)
+                for page in pages:
+                    page.wait_for_function(
+                        "() => ['g1_2-1', 'flames at the paint line', 'g1_2', 'open']"
+                        ".every(t => document.body.innerText.includes(t))", timeout=30_000)
+                one, other = pages
+                button = one.get_by_role("button", name="Acknowledge")
+                button.click()  # no operator name yet: refused
+                one.wait_for_function("() => document.body.innerText.includes('type your operator name')",
+                                      timeout=15_000)
+                assert not acks
+                _input(one, "Operator").fill("Ada Lovelace")
+                _input(one, "Note").fill("crew on the way")
+                button.click()
+                for page in pages:
+                    page.wait_for_function(
+                        "() => document.body.innerText.includes('acknowledged by Ada Lovelace')", timeout=15_000)
+                    sync_api.expect(page.get_by_role("button", name="Acknowledge")).to_be_disabled(timeout=15_000)
+                one.screenshot(path=str(tmp_path / "alerts.png"))
+            finally:
+                browser.close()
+    finally:
+        stop.set()
+        sender.join()
+        for sub in subs:
+            sub.undeclare()
+    wait_until(lambda: bool(acks), what="the AlertAck on the wire")
+    assert (acks[0].operator, acks[0].note, acks[0].incident_id) == ("Ada Lovelace", "crew on the way",
+                                                                     receipts[0].incident_id)
+    assert center.stop() == 0
+    with AlertStore(db) as store:
+        assert [(a.alert_id, a.operator, a.note, a.source) for a in store.acknowledgements()] == [
+            ("g1_2-1", "Ada Lovelace", "crew on the way", "web")]
+        assert store.incident(receipts[0].incident_id).acknowledged_by == "Ada Lovelace"
+
+
+def _input(page, label: str):
+    """The text input viser lays out after the label `label` (viser does not link the two)."""
+    return page.locator(f"xpath=//*[normalize-space(text())='{label}']/following::input[1]")
