@@ -1,0 +1,70 @@
+"""Training smoke run (checkpoint, resume, export -> runtime) and a tiny evaluation."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fleet.legged.evaluate import DEFAULT_REFERENCE, EvalConfig, evaluate
+from shared.g1 import G1_DEFAULT_JOINT_POS, G1_JOINT_RANGES
+from shared.locomotion_policy import MlpPolicy, OBS_DIM
+from tests.fleet.legged.helpers import random_policy
+
+
+def test_train_resume_export_and_run(tmp_path: Path) -> None:
+    pytest.importorskip("torch")
+    pytest.importorskip("rsl_rl")
+    import torch
+
+    from fleet.legged.train import TrainConfig, train
+    from robot_agent.action.policy_runtime import PolicyRuntime
+
+    torch.set_num_threads(1)
+    cfg = TrainConfig(num_envs=4, iterations=2, horizon=4, log_dir=str(tmp_path), save_interval=1,
+                      episode_length_s=1.0, hidden_dims=(32, 32))
+    out = train(cfg, progress=False)
+    assert Path(out["checkpoint"]).name == "model_2.pt" and (tmp_path / "latest.pt").exists()
+    assert (tmp_path / "training.png").stat().st_size > 0
+    history = json.loads((tmp_path / "history.json").read_text())
+    assert [h["iteration"] for h in history] == [1, 2]
+    out2 = train(TrainConfig(**{**cfg.__dict__, "resume": "latest"}), progress=False)
+    assert Path(out2["checkpoint"]).name == "model_4.pt"
+    assert [h["iteration"] for h in json.loads((tmp_path / "history.json").read_text())] == [1, 2, 3, 4]
+
+    # the export runs without the training code and matches the torch actor
+    policy = MlpPolicy.load(out2["policy"])
+    obs = np.random.default_rng(0).normal(size=(5, OBS_DIM)).astype(np.float32)
+    from fleet.legged.train import make_runner
+    runner, _ = make_runner(cfg)
+    runner.load(str(tmp_path / "latest.pt"))
+    ref = runner.alg.get_policy().as_jit()(torch.from_numpy(obs)).detach().numpy()
+    np.testing.assert_allclose(policy(obs), ref, atol=1e-4)
+
+    rt = PolicyRuntime(out2["policy"])
+    t = rt.step((0.5, 0, 0), G1_DEFAULT_JOINT_POS, np.zeros(29), (1, 0, 0, 0), np.zeros(3))
+    low, high = np.array(G1_JOINT_RANGES).T
+    assert t.q.shape == (29,) and np.all(np.isfinite(t.q)) and np.all((low <= t.q) & (t.q <= high))
+
+
+def test_tiny_evaluation_writes_results(tmp_path: Path) -> None:
+    policy = random_policy(tmp_path / "p.npz")
+    cfg = EvalConfig(commands=((0.5, 0.0, 0.0),), duration=1.0, settle=0.2, push_forces=(50.0,), push_runs=1,
+                     push_interval=0.5)
+    res = evaluate(policy, tmp_path / "eval", cfg, reference=DEFAULT_REFERENCE)
+    data = json.loads((tmp_path / "eval" / "results.json").read_text())
+    assert data == json.loads(json.dumps(res))
+    c = data["ours"]["commands"][0]
+    assert c["command"] == [0.5, 0.0, 0.0] and np.isfinite(c["xy_rmse"]) and c["falls"] in (0, 1)
+    assert data["ours"]["pushes"][0]["force_n"] == 50.0
+    assert "| (0.5, 0, 0) |" in (tmp_path / "eval" / "results.md").read_text()
+    if "skipped" not in data["peer"]:
+        assert data["peer"]["commands"][0]["falls"] == 0  # Unitree's policy walks at 0.5 m/s
+
+
+def test_evaluation_skips_a_missing_peer(tmp_path: Path) -> None:
+    cfg = EvalConfig(commands=((0.0, 0.0, 0.0),), duration=0.1, settle=0.0, push_forces=())
+    res = evaluate(random_policy(tmp_path / "p.npz"), tmp_path / "e", cfg, reference=tmp_path / "nowhere")
+    assert "lacks" in res["peer"]["skipped"]
