@@ -121,6 +121,8 @@ class RgbdCamera:
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.config.width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, self.config.height)
         self._renderer = mujoco.Renderer(model, self.config.height, self.config.width)
+        self._option = mujoco.MjvOption()
+        self._option.geomgroup[4] = 1  # smoke (fleet/hazards/render.py SMOKE_GROUP) shows in colour
 
     def render(self, data: mujoco.MjData, camera_id: int) -> tuple[
             npt.NDArray[np.uint8], npt.NDArray[np.float32]]:
@@ -130,7 +132,7 @@ class RgbdCamera:
         """
         mujoco.mj_camlight(self._model, data)
         r = self._renderer
-        r.update_scene(data, camera=camera_id)
+        r.update_scene(data, camera=camera_id, scene_option=self._option)
         rgb = r.render()
         r.enable_depth_rendering()
         try:

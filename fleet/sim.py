@@ -1,7 +1,8 @@
 """`python -m fleet.sim`: the simulated plant and its G1 robots on the Zenoh wire.
 
 One control tick (1 / --control-rate seconds) goes:
-  1. publish each robot's Odometry, and its RgbdFrame on camera ticks;
+  1. publish each robot's Odometry, its RgbdFrame on camera ticks and its ThermalFrame on
+     thermal ticks;
   2. publish ClockTick (and SimStatus once per simulated second);
   3. in --sync, wait until every sync participant has sent TickDone for this tick;
      in real time, sleep until the tick's wall-clock deadline;
@@ -33,8 +34,12 @@ import mujoco
 import numpy as np
 import zenoh
 
+from fleet.hazards.groundtruth import GroundTruth, ground_truth
+from fleet.hazards.manager import Hazards
 from fleet.locomotion import LOCOMOTION_BACKENDS, make_locomotion
+from fleet.scenarios import SCENARIOS, make_scenario
 from fleet.sensors import CameraConfig, RgbdCamera, odometry
+from fleet.thermal import SegmentationCamera, ThermalCamera, ThermalConfig
 from fleet.world import MAX_ROBOTS, build_world
 from shared.clock import TickBarrier
 from shared.codec import encode
@@ -94,6 +99,13 @@ class SimConfig:
     """Render and publish RGB-D frames."""
     camera: CameraConfig = field(default_factory=CameraConfig)
     """Head-camera resolution and encoding."""
+    thermal: bool = True
+    """Render and publish ThermalFrames (only with `cameras`: --no-cameras turns both off)."""
+    thermal_rate: float = 9.0
+    """Thermal frames per simulated second and robot, rounded to whole ticks."""
+    thermal_camera: ThermalConfig = field(default_factory=ThermalConfig)
+    scenario: str = "patrol"
+    """Hazard schedule, one of fleet.scenarios.SCENARIOS."""
     locomotion: str = "kinematic"
     """Locomotion backend, one of fleet.locomotion.LOCOMOTION_BACKENDS."""
     g1_model: str | None = None
@@ -116,6 +128,15 @@ class SimConfig:
     def camera_every(self) -> int:
         """Ticks between camera frames."""
         return max(1, round(self.control_rate / self.camera_rate))
+
+    @property
+    def thermal_every(self) -> int:
+        """Ticks between thermal frames."""
+        return max(1, round(self.control_rate / self.thermal_rate))
+
+    @property
+    def thermal_on(self) -> bool:
+        return self.cameras and self.thermal
 
     @property
     def status_every(self) -> int:
@@ -148,6 +169,17 @@ class Simulator:
         self.locomotion = make_locomotion(config.locomotion, self.world, self.data, rng=rng)
         self.camera = (RgbdCamera(self.world.model, self.world.index.robots, config.camera)
                        if config.cameras else None)
+        # Hazards and thermal noise draw from their own seeded streams, so adding them leaves
+        # the locomotion's random sequence as it was.
+        self.scenario = make_scenario(config.scenario, facility, config.seed)
+        self.hazards = Hazards(self.world, self.scenario)
+        self._segmentation: SegmentationCamera | None = None
+        self.thermal = (ThermalCamera(self.world.model, config.thermal_camera,
+                                      rng=np.random.default_rng([config.seed, 0x7E4]),
+                                      segmentation=self.segmentation)
+                        if config.thermal_on else None)
+        self.hazards.update(self.data, 0.0)
+        mujoco.mj_kinematics(self.world.model, self.data)
         self.tick = 0
         self.stamp0 = 0.0
         """Fleet time of tick 0: 0 under --sync, the Unix start time in real time."""
@@ -157,6 +189,47 @@ class Simulator:
     @property
     def robot_ids(self) -> tuple[str, ...]:
         return self.locomotion.robot_ids
+
+    @property
+    def segmentation(self) -> SegmentationCamera:
+        """The segmentation renderer (created on first use)."""
+        if self._segmentation is None:
+            self._segmentation = SegmentationCamera(self.world.model)
+        return self._segmentation
+
+    # ---------------------------------------------------------------- hazard control
+    # What the BMS will reach over Zenoh (another issue); each acts at the current tick.
+
+    def suppress(self, zone_id: str) -> list[str]:
+        """Discharge the zone's suppression; the ids of the fires it hits."""
+        return self.hazards.suppress(zone_id)
+
+    def isolate(self, circuit_id: str) -> list[str]:
+        """Isolate a power circuit; the ids of the electrical fires it fed (they stop growing)."""
+        return self.hazards.isolate(circuit_id)
+
+    def reset_valve(self, valve_id: str) -> bool:
+        """Remote valve reset: its hot spot relaxes over ~5 minutes; False if it had no fault."""
+        return self.hazards.reset_valve(valve_id)
+
+    def ground_truth(self, robot_id: str, camera: str = "rgb") -> GroundTruth:
+        """Fire, smoke and person masks and boxes and the true temperature map as `robot_id`'s
+        head camera sees them now ("rgb": the RGB-D intrinsics; "thermal": the Lepton's).
+
+        For training and scoring only: agents never see it, and it is not on the wire.
+        """
+        robot = self.world.index.robot(robot_id)
+        if camera == "rgb":
+            from fleet.sensors import d455_intrinsics
+            k = (self.camera.intrinsics if self.camera is not None
+                 else d455_intrinsics(self.config.camera.width, self.config.camera.height))
+        elif camera == "thermal":
+            from fleet.thermal import lepton_intrinsics
+            c = self.config.thermal_camera
+            k = lepton_intrinsics(c.width, c.height, c.hfov_deg)
+        else:
+            raise ValueError(f"camera must be 'rgb' or 'thermal', got {camera!r}")
+        return ground_truth(self.hazards, self.segmentation, self.data, robot, k, camera, self.stamp)
 
     @property
     def sim_time(self) -> float:
@@ -199,6 +272,16 @@ class Simulator:
         if self.camera is not None and self.tick % self.config.camera_every == 0:
             for robot in self.world.index.robots:
                 out.append((robot.robot_id, "rgbd", self.camera.capture(self.data, robot, stamp)))
+        if self.thermal is not None and self.tick % self.config.thermal_every == 0:
+            temps = self.hazards.geom_temperatures(self.data)
+            for robot in self.world.index.robots:
+                try:
+                    frame = self.thermal.capture(self.data, robot, stamp, temps, self.hazards.emissivity,
+                                                 self.hazards.ambient, self.hazards.puffs)
+                except ValueError as exc:  # a non-finite temperature: refuse the frame
+                    log.error("tick %d: thermal frame of %s refused: %s", self.tick, robot.robot_id, exc)
+                    continue
+                out.append((robot.robot_id, "thermal", frame))
         return out
 
     def advance(self) -> None:
@@ -216,6 +299,8 @@ class Simulator:
             self.locomotion.command(rid, *twist)
         self.locomotion.step(self.config.dt)
         self.tick += 1
+        self.hazards.update(self.data, self.sim_time)
+        mujoco.mj_kinematics(self.world.model, self.data)  # hazard bodies moved
 
     def stats(self) -> list[RobotSimStats]:
         """Ground-truth per-robot counters."""
@@ -230,6 +315,8 @@ class Simulator:
     def close(self) -> None:
         if self.camera is not None:
             self.camera.close()
+        if self._segmentation is not None:
+            self._segmentation.close()
 
 
 class SimNode:
@@ -251,9 +338,10 @@ class SimNode:
         self.published = 0
         block = zenoh.CongestionControl.BLOCK
         sensor_cc = block if lossless else zenoh.CongestionControl.DROP
+        kinds = ("odom", "rgbd", "thermal") if sim.thermal is not None else ("odom", "rgbd")
         self._pubs = {
             (rid, kind): session.declare_publisher(keys.sensor(rid, kind), congestion_control=sensor_cc)
-            for rid in sim.robot_ids for kind in ("odom", "rgbd")
+            for rid in sim.robot_ids for kind in kinds
         }
         self._clock = session.declare_publisher(keys.clock, congestion_control=block)
         self._last_clock = b""
@@ -270,8 +358,12 @@ class SimNode:
             keys.cmd_vel("*"), typed_handler(VelocityCommand, on_cmd, self.drops))
 
     def wait_subscribers(self, timeout: float) -> bool:
-        """Wait until every robot's sensor topics have a subscriber (see wait_matched)."""
-        return wait_matched(list(self._pubs.values()), timeout)
+        """Wait until every robot's odom and rgbd topics have a subscriber (see wait_matched).
+
+        Thermal topics are not waited for: no agent takes thermal frames in yet, and the
+        wait would hold every sync run for the full timeout.
+        """
+        return wait_matched([p for (_, kind), p in self._pubs.items() if kind != "thermal"], timeout)
 
     def publish_tick(self, sync: bool) -> None:
         """Publish this tick's sensor data, then its ClockTick."""
@@ -321,9 +413,11 @@ def run(config: SimConfig, transport: TransportConfig, stop: threading.Event) ->
             try:
                 cameras = (f"{config.camera.width}x{config.camera.height} at "
                            f"{config.control_rate / config.camera_every:g} Hz" if config.cameras else "off")
-                log.info("facility %s, robots %s, %s at %g Hz, cameras %s", facility.name,
-                         ",".join(sim.robot_ids), "sync" if config.sync else "real time",
-                         config.control_rate, cameras)
+                thermal = (f"{config.thermal_camera.width}x{config.thermal_camera.height} at "
+                           f"{config.control_rate / config.thermal_every:g} Hz" if config.thermal_on else "off")
+                log.info("facility %s, robots %s, %s at %g Hz, cameras %s, thermal %s, scenario %s",
+                         facility.name, ",".join(sim.robot_ids), "sync" if config.sync else "real time",
+                         config.control_rate, cameras, thermal, config.scenario)
                 if barrier is not None:
                     if not _wait_participants(barrier, config, stop):
                         return EXIT_NO_PARTICIPANTS
@@ -436,7 +530,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--camera-width", type=int, default=160, metavar="PX")
     p.add_argument("--camera-height", type=int, default=120, metavar="PX")
     p.add_argument("--jpeg-quality", type=int, default=80, metavar="Q", help="RGB JPEG quality 1..100")
-    p.add_argument("--no-cameras", action="store_true", help="do not render or publish RGB-D frames")
+    p.add_argument("--no-cameras", action="store_true",
+                   help="do not render or publish camera frames (RGB-D and thermal)")
+    p.add_argument("--thermal-rate", type=float, default=9.0, metavar="HZ",
+                   help="thermal frames per second, rounded to whole control ticks")
+    p.add_argument("--no-thermal", action="store_true", help="do not render or publish thermal frames")
+    p.add_argument("--scenario", choices=SCENARIOS, default="patrol",
+                   help="seeded hazard schedule (fleet/scenarios.py)")
     p.add_argument("--locomotion", choices=LOCOMOTION_BACKENDS, default="kinematic")
     p.add_argument("--g1-model", default=None, metavar="PATH",
                    help="a G1 MJCF file (default: the project's fleet/assets/g1.xml)")
@@ -473,6 +573,8 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[SimConfig, TransportC
     if not (16 <= a.camera_width <= 1920 and 16 <= a.camera_height <= 1200):
         p.error(f"--camera-width/--camera-height must be 16..1920 x 16..1200, "
                 f"got {a.camera_width}x{a.camera_height}")
+    if not 0 < a.thermal_rate <= a.control_rate:
+        p.error(f"--thermal-rate must be in (0, --control-rate={a.control_rate}] Hz, got {a.thermal_rate}")
     if not 1 <= a.jpeg_quality <= 100:
         p.error(f"--jpeg-quality must be 1..100, got {a.jpeg_quality}")
     if a.g1_model is not None and not Path(a.g1_model).is_file():
@@ -490,7 +592,8 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[SimConfig, TransportC
         duration=a.duration, sync=a.sync, sync_participants=a.sync_participants, site=a.site,
         control_rate=a.control_rate, camera_rate=a.camera_rate, cameras=not a.no_cameras,
         camera=CameraConfig(width=a.camera_width, height=a.camera_height, jpeg_quality=a.jpeg_quality),
-        locomotion=a.locomotion, g1_model=a.g1_model)
+        locomotion=a.locomotion, g1_model=a.g1_model, thermal=not a.no_thermal,
+        thermal_rate=a.thermal_rate, scenario=a.scenario)
     return config, transport
 
 

@@ -26,6 +26,8 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
+from fleet.hazards.pipes import pipe_segments
+from fleet.hazards.render import add_hazard_bodies
 from fleet.robot_model import attach_g1, find_root_body, load_g1_spec
 from shared.facility import Equipment, Facility, Pipe, Zone
 from shared.g1 import G1_BODY_RADIUS, G1_FREE_JOINT_NAME, G1_JOINT_NAMES
@@ -169,6 +171,7 @@ def build_world(
         _add_zone(spec, z, i)
     _add_checkpoints(spec, facility)
     _add_lights(spec, facility)
+    add_hazard_bodies(spec)  # fire, smoke and people pools (fleet/hazards/render.py)
 
     robot_spec = load_g1_spec(g1_model)
     _ensure_head_camera(robot_spec)
@@ -335,7 +338,8 @@ def _add_equipment(spec: mujoco.MjSpec, e: Equipment) -> None:
 
 def _add_pipe(spec: mujoco.MjSpec, p: Pipe) -> None:
     rgba = list(_PIPE_RGBA[p.medium])
-    for k, (a, b) in enumerate(zip(p.points, p.points[1:])):
+    # Short pieces (one centred on each valve) so each can carry its own temperature.
+    for k, (a, b) in enumerate(pipe_segments(p)):
         _static(spec.worldbody.add_geom(
             name=f"pipe/{p.id}/{k}", type=mujoco.mjtGeom.mjGEOM_CAPSULE, rgba=rgba,
             fromto=[a[0], a[1], p.height, b[0], b[1], p.height], size=[p.diameter / 2, 0, 0]))
