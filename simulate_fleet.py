@@ -27,7 +27,8 @@ from shared.keys import Keys
 from shared.report import RunRecorder
 from shared.transport import TransportConfig, open_session
 
-SCENARIOS = ("patrol",)
+SCENARIOS = ("patrol", "fire", "thermal", "intruder", "mixed")
+"""fleet.scenarios.SCENARIOS (not imported: this launcher imports no wing; a test keeps them equal)."""
 LOCOMOTION = ("kinematic",)
 STOP_GRACE_S = 4.0
 """SIGTERM-to-SIGKILL grace per child; all children are signalled at once, so the whole
@@ -95,7 +96,7 @@ def children(args: argparse.Namespace, endpoint: str) -> list[Child]:
         center.append("--headless")
     sim = ["-m", "fleet.sim", *common, "--facility", args.facility, "--robots", str(args.robots),
            "--seed", str(args.seed), "--duration", str(args.duration),
-           "--locomotion", args.locomotion, *sync]
+           "--locomotion", args.locomotion, "--scenario", args.scenario, *sync]
     if args.no_cameras:
         sim.append("--no-cameras")
     agents = [Child(rid, ["-m", "robot_agent", "--id", rid, *common, "--facility", args.facility,

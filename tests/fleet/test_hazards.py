@@ -175,6 +175,8 @@ def test_same_seed_same_schedule_and_every_scenario_builds() -> None:
     assert intruders[0].spec.appearance.helmet is None
     with pytest.raises(ValueError):
         make_scenario("earthquake", facility, 0)
+    import simulate_fleet
+    assert sorted(simulate_fleet.SCENARIOS) == sorted(SCENARIOS)
 
 
 def test_thermal_encoding_rejects_nan() -> None:

@@ -18,7 +18,7 @@ from shared.codec import decode, encode
 from shared.facility import parse_facility
 from shared.g1 import G1_DEFAULT_JOINT_POS, G1_STANDING_HEIGHT
 from shared.keys import Keys
-from shared.messages import ClockTick, ThermalFrame, TickDone
+from shared.messages import ClockTick, ThermalFrame, TickDone, Twist2D, VelocityCommand
 from shared.transport import DropCounter, TransportConfig, open_session, typed_handler
 from tests.fleet.test_hazards import ROOM
 from tests.fleet.test_sensors import NO_OFFSCREEN_GL
@@ -156,6 +156,8 @@ def test_sync_fire_scenario_process_publishes_thermal_frames() -> None:
             while not seen or seen[-1].tick < 59:
                 tick = ticks.get(timeout=TIMEOUT)
                 seen.append(tick)
+                s.put(keys.cmd_vel("g1_0"), encode(VelocityCommand(robot_id="g1_0", stamp=tick.stamp,
+                                                                   twist=Twist2D())))
                 s.put(keys.tick_done("g1_0"), encode(TickDone(participant="g1_0", tick=tick.tick)))
             assert sim.wait(timeout=TIMEOUT) == 0, sim.stdout.read()
             got = []
