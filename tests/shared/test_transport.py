@@ -8,7 +8,7 @@ import time
 from shared.codec import encode
 from shared.keys import Keys
 from shared.messages import Odometry, Twist2D, VelocityCommand
-from shared.transport import DropCounter, TransportConfig, open_session, put, typed_handler
+from shared.transport import DropCounter, TransportConfig, open_session, typed_handler, wait_matched
 from tests.support.procs import process, router
 
 
@@ -24,12 +24,13 @@ def test_processes_exchange_messages_through_the_router() -> None:
         with open_session(TransportConfig(mode="client", connect=(ep,))) as session, \
                 session.declare_subscriber(keys.sensor("*", "odom"),
                                            typed_handler(Odometry, lambda _k, m: got.put(m), drops)):
-            time.sleep(0.5)  # let the subscription propagate through the router
-            session.put(keys.cmd_vel("g1_0"), b"\x93garbage")  # dropped by the echo node
+            commands = session.declare_publisher(keys.cmd_vel("g1_0"))
+            assert wait_matched([commands], timeout=30)  # the echo node's subscription is known
+            time.sleep(0.2)  # and ours has reached the echo node's side of the router
+            commands.put(b"\x93garbage")  # dropped by the echo node
             for i in range(20, 0, -1):
-                put(session, keys.cmd_vel("g1_0"),
-                    VelocityCommand(robot_id="g1_0", stamp=i / 10, twist=Twist2D(vx=i / 100)))
-            echoed = [got.get(timeout=10) for _ in range(20)]
+                commands.put(encode(VelocityCommand(robot_id="g1_0", stamp=i / 10, twist=Twist2D(vx=i / 100))))
+            echoed = [got.get(timeout=30) for _ in range(20)]
             # A bad payload sent straight to our subscriber is counted and dropped too.
             session.put(keys.sensor("g1_9", "odom"), encode(VelocityCommand(
                 robot_id="g1_9", stamp=0.0, twist=Twist2D())))
