@@ -201,7 +201,7 @@ class PerimeterPlanner:
         # One Dijkstra from every guard point; the graph is undirected, so these fields give
         # the walking distance from any cell to each point.
         cells = [self.geodesic.cell_of(p) for p in self.points]
-        graph = self.geodesic._graph  # noqa: SLF001 - the map's own walking graph, read only
+        graph = self.geodesic._graph
         self._fields = (dijkstra(graph, directed=False, indices=cells) if cells
                         else np.zeros((0, self.geodesic.free.size)))
         self.assignment: dict[str, int] = {}

@@ -8,7 +8,12 @@ import math
 import numpy as np
 import pytest
 
-from control_center.perimeter import IntruderTrack, PerimeterPlanner, exits, plan_perimeter
+from control_center.perimeter import (
+    IntruderTrack,
+    PerimeterPlanner,
+    exits,
+    plan_perimeter,
+)
 from shared.facility import load_facility
 
 FACILITY = load_facility("default")
@@ -74,7 +79,7 @@ def test_two_robots_one_per_door_optimal(chem):
     assert sorted(any(_near(d, door) for d in doors.values()) for door in (CHEM_WEST, CHEM_SOUTH)) == [True, True]
     # Brute force over all permutations of the two guard points.
     ids = sorted(robots)
-    cost = lambda perm: sum(chem.distances_to_points(robots[r])[k] for r, k in zip(ids, perm))  # noqa: E731
+    cost = lambda perm: sum(chem.distances_to_points(robots[r])[k] for r, k in zip(ids, perm))
     best = min(itertools.permutations(range(len(chem.points))), key=cost)
     got = tuple(chem.points.index(plan[r]) for r in ids)
     assert cost(got) == pytest.approx(cost(best))
