@@ -18,7 +18,7 @@ def main() -> None:
             put(session, keys.sensor(cmd.robot_id, "odom"),
                 Odometry(robot_id=cmd.robot_id, stamp=cmd.stamp, pose=Pose2D(x=cmd.twist.vx),
                          twist=cmd.twist))
-            if cmd.stamp < 0.5:
+            if cmd.stamp <= 0.1:  # the test's last command
                 done.set()
 
         drops = DropCounter()
