@@ -43,6 +43,8 @@ from typing import Any
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))  # run as a script from anywhere
 
+from bench.procfs import cpu_seconds, proc_status  # noqa: E402
+
 MB = 1_000_000
 CENTER_TARGET_BYTES = 500 * MB
 AGENT_TARGET_BYTES = 1500 * MB
@@ -50,34 +52,6 @@ PATH_POINTS = 300
 STATE_RATE_HZ = 10.0
 WALK_SPEED = 0.6
 """m/s along the loop, about the G1's patrol pace."""
-CLK_TCK = os.sysconf("SC_CLK_TCK")
-
-
-# ----------------------------------------------------------------------------- /proc
-
-
-def proc_status(pid: int) -> dict[str, int]:
-    """VmHWM and VmRSS of a process in KiB ({} if it is gone or a zombie)."""
-    out: dict[str, int] = {}
-    try:
-        with open(f"/proc/{pid}/status", encoding="ascii") as f:
-            for line in f:
-                if line.startswith(("VmHWM:", "VmRSS:")):
-                    key, value = line.split(":", 1)
-                    out[key] = int(value.split()[0])
-    except OSError:
-        pass
-    return out
-
-
-def cpu_seconds(pid: int) -> float:
-    """User + system CPU time a process has used so far."""
-    try:
-        with open(f"/proc/{pid}/stat", encoding="ascii") as f:
-            fields = f.read().rsplit(")", 1)[1].split()
-    except OSError:
-        return 0.0
-    return (int(fields[11]) + int(fields[12])) / CLK_TCK  # utime, stime (fields 14, 15)
 
 
 def parents() -> dict[int, int]:

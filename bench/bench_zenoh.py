@@ -52,6 +52,7 @@ sys.path.insert(0, str(REPO))  # run as a script from anywhere
 import numpy as np  # noqa: E402
 import zenoh  # noqa: E402
 
+from bench.procfs import proc_status  # noqa: E402
 from shared.codec import decode, encode  # noqa: E402
 from shared.messages import (  # noqa: E402
     CameraIntrinsics,
@@ -221,19 +222,6 @@ def codec_cost(msg: Any, n: int) -> dict[str, float]:
 
 # ----------------------------------------------------------------------------- /proc
 
-
-def proc_status(pid: int) -> dict[str, int]:
-    """VmHWM and VmRSS of a process in KiB ({} if it is gone)."""
-    out: dict[str, int] = {}
-    try:
-        with open(f"/proc/{pid}/status", encoding="ascii") as f:
-            for line in f:
-                if line.startswith(("VmHWM:", "VmRSS:")):
-                    key, value = line.split(":", 1)
-                    out[key] = int(value.split()[0])
-    except OSError:
-        pass
-    return out
 
 
 def reset_hwm(pid: int) -> bool:
