@@ -1,0 +1,1 @@
+"""Memory layer (L3): facility map, thermal baselines, personnel database."""
