@@ -241,4 +241,15 @@ def pipe_profile(frame: ThermalFrame, pipe: Pipe, temp_c: npt.ArrayLike | None =
         w = max(1, int(smooth) | 1)
         sm = np.convolve(vals, np.ones(w) / w, mode="same") if len(vals) >= w else vals
         peak = int(np.argmax(sm))
+        # A valve body reads one temperature across its width: take the centre of the
+        # contiguous half-maximum run around the maximum, not its first sample.
+        floor = float(np.median(sm))
+        half = floor + 0.5 * (float(sm[peak]) - floor)
+        lo = hi = peak
+        while lo > 0 and sm[lo - 1] >= half and s[peak] - s[lo - 1] < 3.0:
+            lo -= 1
+        while hi < len(sm) - 1 and sm[hi + 1] >= half and s[hi + 1] - s[peak] < 3.0:
+            hi += 1
+        centre = 0.5 * (s[lo] + s[hi])
+        peak = lo + int(np.argmin(np.abs(s[lo:hi + 1] - centre)))
     return PipeProfile(pipe.id, s, world, np.stack([u, v], axis=1), temp, delta, peak)
