@@ -56,8 +56,7 @@ def root_cause(facility: Facility, peak_position: tuple[float, ...] | None, pipe
         d = math.hypot(x - px, y - py)
         if d > radius:
             continue
-        rank = (round(d / 0.05), 0 if (pipe_id is not None and on_pipe == pipe_id) else 1)
-        key = (rank[0], rank[1])
+        key = (round(d / 0.05), 0 if (pipe_id is not None and on_pipe == pipe_id) else 1)
         if best is None or key < best[:2]:
-            best = (key[0], key[1], RootCause(cid, kind, d, on_pipe))
+            best = (*key, RootCause(cid, kind, d, on_pipe))
     return None if best is None else best[2]

@@ -95,7 +95,7 @@ def test_stuck_valve_shows_as_anomaly_at_the_valve(scene) -> None:
     uv = (k.fx * rel[0] / rel[2] + k.cx, k.fy * rel[1] / rel[2] + k.cy)
     u0, v0, u1, v1 = a.bbox
     assert u0 - 2 <= uv[0] <= u1 + 2 and v0 - 2 <= uv[1] <= v1 + 2
-    assert a.mask.sum() == a.blob_pixels or a.mask.sum() >= a.blob_pixels
+    assert a.mask.sum() >= a.blob_pixels >= 2 and a.mask[a.max_pixel[1], a.max_pixel[0]]
     # No anomaly against itself, nor in the baseline against the baseline.
     assert not anomaly(base, base).warning
 
