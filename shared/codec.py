@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import reprlib
 import types
 import typing
 from collections.abc import Callable
@@ -113,11 +114,11 @@ def decode(data: bytes, expected: type[M] | None = None) -> M:
         raise WireError(f"not msgpack: {exc}") from None
     if not isinstance(raw, dict) or set(raw) != {_VERSION_KEY, _TYPE_KEY, _BODY_KEY}:
         raise WireError("not a wire envelope (expected keys v, t, d)")
-    if raw[_VERSION_KEY] != SCHEMA_VERSION:
-        raise WireError(f"schema version {raw[_VERSION_KEY]!r}, expected {SCHEMA_VERSION}")
+    if type(raw[_VERSION_KEY]) is not int or raw[_VERSION_KEY] != SCHEMA_VERSION:  # not 1.0, True
+        raise WireError(f"schema version {reprlib.repr(raw[_VERSION_KEY])}, expected {SCHEMA_VERSION}")
     cls = _REGISTRY.get(raw[_TYPE_KEY]) if isinstance(raw[_TYPE_KEY], str) else None
     if cls is None:
-        raise WireError(f"unknown message type {raw[_TYPE_KEY]!r}")
+        raise WireError(f"unknown message type {reprlib.repr(raw[_TYPE_KEY])}")
     if expected is not None and cls is not expected:
         raise WireError(f"got {cls.__name__}, expected {expected.__name__}")
     return _from_wire(cls, raw[_BODY_KEY], cls.__name__)
@@ -183,7 +184,7 @@ def _validator(hint: Any) -> Validator:
     if origin is typing.Literal:
         def literal(value: Any) -> Any:
             if value not in args:
-                raise _Invalid(f"{value!r} not one of {list(args)}")
+                raise _Invalid(f"{reprlib.repr(value)} not one of {list(args)}")
             return value
         return literal
     if origin is tuple and not (len(args) == 2 and args[1] is Ellipsis):
