@@ -18,18 +18,12 @@ from shared.g1 import (
     G1_MAX_YAW_ACCEL,
     G1_STANDING_HEIGHT,
 )
+from tests.fleet.rooms import WALLED_ROOM
 
 DT = 0.05
 
 # A 10 m x 6 m room: robots at the docks face the centre (east, yaw 0) or each other.
-ROOM = """
-name: room
-bounds: {xmin: 0, ymin: 0, xmax: 10, ymax: 6}
-walls:
-  - {id: s, from: [0, 0], to: [10, 0], thickness: 0.2, height: 2.5}
-  - {id: n, from: [0, 6], to: [10, 6], thickness: 0.2, height: 2.5}
-  - {id: w, from: [0, 0], to: [0, 6], thickness: 0.2, height: 2.5}
-  - {id: e, from: [10, 0], to: [10, 6], thickness: 0.2, height: 2.5}
+ROOM = WALLED_ROOM + """\
 equipment:
   - {id: box, kind: machine, center: [5, 5.2], size: [1, 1, 1]}
 checkpoints:

@@ -27,15 +27,9 @@ from shared.codec import decode, encode
 from shared.facility import parse_facility
 from shared.g1 import G1_DEFAULT_JOINT_POS, G1_STANDING_HEIGHT
 from shared.messages import Odometry, RgbdFrame
+from tests.fleet.rooms import WALLED_ROOM
 
-ROOM = """
-name: room
-bounds: {xmin: 0, ymin: 0, xmax: 10, ymax: 6}
-walls:
-  - {id: s, from: [0, 0], to: [10, 0], thickness: 0.2, height: 2.5}
-  - {id: n, from: [0, 6], to: [10, 6], thickness: 0.2, height: 2.5}
-  - {id: w, from: [0, 0], to: [0, 6], thickness: 0.2, height: 2.5}
-  - {id: e, from: [10, 0], to: [10, 6], thickness: 0.2, height: 2.5}
+ROOM = WALLED_ROOM + """\
 checkpoints:
   - {id: cp, position: [5, 3]}
 docks:

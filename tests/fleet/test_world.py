@@ -11,15 +11,9 @@ import pytest
 from fleet.world import MAX_ROBOTS, WORLD_BIT, build_world, spawn_poses, triangulate
 from shared.facility import load_facility, parse_facility
 from shared.g1 import G1_BODY_RADIUS, G1_JOINT_NAMES
+from tests.fleet.rooms import WALLED_ROOM
 
-ROOM = """
-name: room
-bounds: {xmin: 0, ymin: 0, xmax: 10, ymax: 6}
-walls:
-  - {id: s, from: [0, 0], to: [10, 0], thickness: 0.2, height: 2.5}
-  - {id: n, from: [0, 6], to: [10, 6], thickness: 0.2, height: 2.5}
-  - {id: w, from: [0, 0], to: [0, 6], thickness: 0.2, height: 2.5}
-  - {id: e, from: [10, 0], to: [10, 6], thickness: 0.2, height: 2.5}
+ROOM = WALLED_ROOM + """\
 zones:
   - {id: ell, kind: restricted, polygon: [[6, 0], [10, 0], [10, 3], [8, 3], [8, 1.5], [6, 1.5]]}
 checkpoints:
