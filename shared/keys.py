@@ -91,8 +91,14 @@ class Keys:
         return str(key).split("/")[-from_end]
 
     def robot_of(self, key: str) -> str:
-        """The robot id in a `robot/{id}/...` key."""
+        """The robot id in a `robot/{id}/...` key, "" for a key without one.
+
+        A subscriber compares it with the message's robot_id, so a key outside `robot/` (a
+        wildcard put on `**`, say) fails that check and the message is dropped.
+        """
         chunks = str(key).split("/")
+        if "robot" not in chunks[1:-1]:
+            return ""
         return chunks[chunks.index("robot", 1) + 1]
 
     def _id_key(self, kind: str, ident: str, *rest: str) -> str:

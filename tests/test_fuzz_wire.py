@@ -315,8 +315,6 @@ def test_decode_raises_only_wire_errors_on_hostile_payloads(data: st.DataObject)
 
 # ------------------------------------------------------------------ end to end
 
-KNOWN_ESCAPE = "ValueError: 'robot' is not in list"
-
 
 def _tracebacks(text: str) -> list[str]:
     """Each traceback in `text`, from its header to its exception line."""
@@ -336,11 +334,7 @@ def test_a_valid_state_on_a_key_without_a_robot_chunk_is_dropped() -> None:
     """A valid RobotState put on a wildcard key outside `robot/` must be dropped, not raise."""
     registry = FleetRegistry(KEYS)
     state = _samples("g1_0")[RobotState]
-    try:
-        registry.on_state(f"{KEYS.prefix}/**", state)
-    except ValueError:
-        pytest.xfail("known bug: Keys.robot_of raises ValueError for a key with no robot chunk, "
-                     "and FleetRegistry._key_matches (and fleet.sim's on_cmd) do not catch it")
+    registry.on_state(f"{KEYS.prefix}/**", state)
     assert registry.drops.count == 1
 
 
@@ -497,14 +491,10 @@ def test_fleet_survives_a_storm_of_hostile_messages(tmp_path: Path) -> None:
             assert any(tag in line for line in drops), (who, drops[:5], drops[-5:])
         print(f"drops logged: {len(drops)}; "
               + ", ".join(f"{who} {sum(tag in line for line in drops)}" for who, tag in tags.items()))
-        # No exception may escape a subscriber, except one known bug (see
-        # test_a_valid_state_on_a_key_without_a_robot_chunk_is_dropped): a valid RobotState or
-        # CheckpointVisit put on `safeguard/default/**` reaches the control center's registry,
-        # whose key check calls Keys.robot_of, which raises ValueError for a key with no
-        # `robot` chunk; zenoh logs the traceback and the process lives on.
+        # No exception may escape a subscriber.
         escaped = Counter(_escaped_exceptions(text))
         print(f"exceptions escaping subscribers: {dict(escaped)}")
-        assert set(escaped) <= {KNOWN_ESCAPE}, _tracebacks(text)[:5]
+        assert not escaped, _tracebacks(text)[:5]
         assert "RecursionError" not in text
     finally:
         if session is not None:
