@@ -207,24 +207,11 @@ class AlertView:
 
 
 @dataclass(frozen=True)
-class IncidentView:
-    """One unresolved incident as the map marks it."""
-
-    incident_id: str
-    hazard: str
-    status: str
-    position: tuple[float, float, float]
-    severity: float
-    priority: int
-    acknowledged_by: str = ""
-
-
-@dataclass(frozen=True)
 class AlertsView:
     """The alert panel's and hazard markers' input."""
 
     alerts: tuple[AlertView, ...] = ()
-    incidents: tuple[IncidentView, ...] = ()
+    incidents: tuple[IncidentRow, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -469,10 +456,7 @@ def build_view(alerts: list[AlertRow], incidents: list[IncidentRow]) -> AlertsVi
         stage=a.stage, summary=a.summary, rgb_jpeg=a.rgb_jpeg, thermal_jpeg=a.thermal_jpeg,
         incident_id=a.incident_id, status=alert_status(a, by_id.get(a.incident_id)),
         acknowledged_by=a.acknowledged_by) for a in alerts]
-    incident_views = tuple(IncidentView(
-        incident_id=i.incident_id, hazard=i.hazard, status=i.status, position=i.position, severity=i.severity,
-        priority=i.priority, acknowledged_by=i.acknowledged_by) for i in incidents)
-    return AlertsView(tuple(sort_alerts(views)[:PANEL_ALERTS]), incident_views)
+    return AlertsView(tuple(sort_alerts(views)[:PANEL_ALERTS]), tuple(incidents))
 
 
 def _incident_json(update: IncidentUpdate) -> dict[str, Any]:

@@ -27,7 +27,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import viser
 
-from control_center.alerts import AckResult, AlertsView, AlertView, IncidentView
+from control_center.alerts import AckResult, AlertsView, AlertView
+from control_center.store import IncidentRow
 from control_center.floorplan import (
     CheckpointMarker,
     Rgb,
@@ -363,7 +364,7 @@ class WebMap:
         else:
             row.error.content = f"**Error:** {result.message}"
 
-    def _render_hazard(self, inc: IncidentView) -> None:
+    def _render_hazard(self, inc: IncidentRow) -> None:
         st = self._state
         key = (inc.position, round(inc.severity, 2), inc.status, inc.hazard)
         nodes = st.hazards.get(inc.incident_id)
@@ -388,7 +389,7 @@ def hazard_radius(severity: float) -> float:
     return 0.8 + 2.2 * max(0.0, min(1.0, severity))
 
 
-def hazard_label(inc: IncidentView) -> str:
+def hazard_label(inc: IncidentRow) -> str:
     text = f"{inc.hazard} {inc.severity:.0%} · {inc.incident_id}"
     if inc.status == "escalated":
         text = f"ESCALATED · {text}"
