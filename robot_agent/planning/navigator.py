@@ -30,6 +30,8 @@ class Navigator:
         self.lookahead_m = lookahead_m
         self.goal: tuple[float, float] | None = None
         self._dstar: DStarLite | None = None
+        self._path_start: Cell | None = None
+        """Start cell `path_xy` was extracted from; None when it must be extracted again."""
         self.path_xy: npt.NDArray[np.float64] = np.zeros((0, 2))
 
     def set_goal(self, goal_xy: tuple[float, float], pose_xy: tuple[float, float]) -> None:
@@ -38,28 +40,34 @@ class Navigator:
         self.goal = goal_xy
         self._dstar = DStarLite(self.layer.inflated, self._free_cell(pose_xy),
                                 self._free_cell(goal_xy), grid.resolution)
+        self._path_start = None
         self.mppi.reset()
 
     def clear_goal(self) -> None:
-        self.goal, self._dstar = None, None
+        self.goal, self._dstar, self._path_start = None, None, None
         self.path_xy = np.zeros((0, 2))
 
     def map_changed(self, changed: Mapping[Cell, bool]) -> None:
         """Tell the search which inflated cells the obstacle layer changed."""
         if self._dstar is not None and changed:
             self._dstar.update_cells(changed)
+            self._path_start = None
 
     def step(self, pose: tuple[float, float, float], velocity: Twist) -> Twist | None:
         """One control period: the velocity command, or None when no route exists now."""
         if self._dstar is None or self.goal is None:
             return None
-        self._dstar.update_start(self._free_cell(pose[:2]))
-        if not math.isfinite(self._dstar.path_cost()):
-            self.path_xy = np.zeros((0, 2))
+        start = self._free_cell(pose[:2])
+        if start != self._path_start:  # the route only changes when the start cell or the map does
+            self._dstar.update_start(start)
+            self._path_start = start
+            if not math.isfinite(self._dstar.path_cost()):
+                self.path_xy = np.zeros((0, 2))
+            else:
+                self.path_xy = self.layer.static.cells_to_world(self._dstar.path())
+                self.path_xy[-1] = self.goal  # the exact goal, not its cell centre
+        if len(self.path_xy) == 0:
             return None
-        cells = self._dstar.path()
-        self.path_xy = self.layer.static.cells_to_world(cells)
-        self.path_xy[-1] = self.goal  # the exact goal, not its cell centre
         steps = max(2, int(self.lookahead_m / self.layer.static.resolution))
         command, _ = self.mppi.compute(pose, velocity, self.path_xy[:steps], self.goal, self.layer.local)
         return command
