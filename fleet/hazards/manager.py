@@ -19,7 +19,15 @@ import numpy as np
 import numpy.typing as npt
 
 from fleet.hazards.fire import Fire
-from fleet.hazards.people import CLOTHING_TEMP, HELMET_TEMP, SKIN_TEMP, FloorGrid, Person, PersonSpec
+from fleet.hazards.people import (
+    CLOTHING_TEMP,
+    HELMET_TEMP,
+    SKIN_TEMP,
+    FloorGrid,
+    Person,
+    PersonSpec,
+    StandingPerson,
+)
 from fleet.hazards.pipes import PipeThermal, arc_length
 from fleet.hazards.render import MAX_FIRES, MAX_PEOPLE, HazardBodies, SmokePuff
 from fleet.scenarios import Scenario
@@ -193,6 +201,21 @@ class Hazards:
         self.people[spec.person_id] = person
         person.update(self.t)
         return person
+
+    def add_standing_person(self, spec: PersonSpec, x: float, y: float, yaw: float,
+                            gait_phase: float = 0.0) -> StandingPerson:
+        """A person who stands at (x, y) from now on, facing `yaw`, legs at `gait_phase`; move
+        them by setting the returned person's fields (shown at the next `update`)."""
+        person = StandingPerson(spec, np.array([[x, y]]), appear_at=self.t, x=x, y=y, yaw=yaw,
+                                gait_phase=gait_phase)
+        self.people[spec.person_id] = person
+        person.update(self.t)
+        return person
+
+    def remove_person(self, person_id: str) -> None:
+        """Take a person off the floor for good (hidden at the next `update`)."""
+        del self.people[person_id]
+        self._person_slot.pop(person_id, None)
 
     # ------------------------------------------------------------ time
 

@@ -92,6 +92,14 @@ class Person:
         self.gait_phase = 2 * math.pi * (max(t - self.appear_at, 0.0) * self.speed / stride) + self.phase0
 
 
+class StandingPerson(Person):
+    """A person holding one pose mid-stride (x, y, yaw, gait_phase as constructed, or as set
+    later), who never walks: data-set rendering poses people this way."""
+
+    def update(self, t: float) -> None:
+        self.active = self.appear_at <= t < self.leave_at
+
+
 class FloorGrid:
     """Free floor for a person: the facility's obstacle footprints grown by PERSON_RADIUS."""
 
