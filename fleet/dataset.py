@@ -344,7 +344,12 @@ def render_reid(seeds: Sequence[int], samples: int, out: str | os.PathLike, widt
                 height: int = 120, roster: bool = False, views: int = VIEWS, intruders: int = 0,
                 command: str | None = None, progress: bool = True) -> Path:
     """Render a re-identification data set: per seed, random identities (`views` views each)
-    or, with `roster`, the ROSTER workers; `intruders` intruder identities per seed besides."""
+    or, with `roster`, the ROSTER workers; `intruders` intruder identities per seed besides.
+    With `roster`, samples 0 means every identity `views` times per seed (an enrolment set)."""
+    if samples == 0 and roster:
+        samples = len(seeds) * (len(ROSTER) + intruders) * views
+    if samples < 1:
+        raise ValueError(f"samples must be >= 1 (0 only with roster), got {samples}")
     counts = split_samples(samples, seeds)
     identities = 0
     with DatasetWriter(out, "reid", command or _command("reid", seeds, samples, out), seeds,

@@ -76,10 +76,10 @@ def test_reid_crops_cover_identities_and_roster(tmp_path: Path) -> None:
     assert ids.count("intruder_5_0") >= 1 and any(i.startswith("rid_5_") for i in ids)
     assert all(label["authorized"] is False and label["role"] is None for label in d.labels)
     assert d.arrays["crops"].std() > 10  # a person on a background, not a blank image
-    render_reid([6], 8, tmp_path / "roster", roster=True, progress=False)
+    render_reid([6], 0, tmp_path / "roster", roster=True, views=1, progress=False)  # each worker once
     roster = Dataset(tmp_path / "roster")
     assert {label["identity"] for label in roster.labels} == {f"emp_{k:03d}" for k in range(1, 9)}
-    assert all(label["authorized"] and label["role"] for label in roster.labels)
+    assert len(roster) == 8 and all(label["authorized"] and label["role"] for label in roster.labels)
 
 
 def test_thermal_pairs_label_the_hot_spot(tmp_path: Path) -> None:
