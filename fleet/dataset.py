@@ -55,9 +55,6 @@ MIN_LABEL_PIXELS = 20
 """Instances seen by fewer pixels keep their mask bits but get no label."""
 HOT_SPOT_TAU_C = 15.0
 """Kelvin of true rise above which a valve's hot spot is an anomaly."""
-CAMERA_TILT = math.radians(15.0)
-"""The head camera looks this far below the base's horizon (fleet/world.py)."""
-MAX_LEAN = math.radians(45.0)
 
 
 # ---------------------------------------------------------------- shared pieces
@@ -117,8 +114,8 @@ class Scene:
         self.hazards.update(self.sim.data, t)
         mujoco.mj_kinematics(self.sim.world.model, self.sim.data)
 
-    def place(self, x: float, y: float, yaw: float, lean: float = 0.0, robot_id: str | None = None) -> None:
-        self.sim.locomotion.place(robot_id or self.robot_id, x, y, yaw, lean)
+    def place(self, x: float, y: float, yaw: float, robot_id: str | None = None) -> None:
+        self.sim.locomotion.place(robot_id or self.robot_id, x, y, yaw)
 
     def pose_towards(self, target: tuple[float, float], dmin: float, dmax: float, yaw_jitter: float,
                      bearing: float | None = None, tries: int = 100) -> tuple[float, float, float, float] | None:
@@ -444,7 +441,7 @@ def crop_person(rgb: npt.NDArray[np.uint8], box: tuple[int, int, int, int], marg
 
 # ---------------------------------------------------------------- thermal
 
-THERMAL_DISTANCE = (3.0, 10.0)
+THERMAL_DISTANCE = (3.5, 10.0)
 MAX_TRUE_DELTA = 60.0
 
 
@@ -489,10 +486,6 @@ def _thermal_sample(scene: Scene, seed: int, geoms: dict[str, npt.NDArray[np.int
         pose = scene.pose_towards(valve.position, *THERMAL_DISTANCE, yaw_jitter=0.35)
     x, y, yaw, d = pose
     scene.place(x, y, yaw)
-    mujoco.mj_camlight(scene.sim.world.model, scene.sim.data)
-    rise = pipe.height - scene.sim.data.cam_xpos[scene.robot.camera_id][2]
-    lean = float(np.clip(math.atan2(rise, d) + CAMERA_TILT + rng.uniform(-0.14, 0.14), 0.0, MAX_LEAN))
-    scene.place(x, y, yaw, lean)
     _place_other_robot(scene, (x, y, yaw), in_view=False)
     t0 = float(rng.uniform(0.0, 100.0))
     scene.set_time(t0)
@@ -520,14 +513,14 @@ def _thermal_sample(scene: Scene, seed: int, geoms: dict[str, npt.NDArray[np.int
              "valve_id": valve.id if faulted else None, "box": box,
              "world": [valve.position[0], valve.position[1], pipe.height] if faulted else None,
              "case": str(case), "valve_visible": visible, "looked_at_valve": valve.id,
-             "lean_deg": round(math.degrees(lean), 2), "baseline_t": round(t0, 3)}
+             "baseline_t": round(t0, 3)}
     return label, {"baseline": baseline, "current": current}
 
 
 def _thermal_frame(scene: Scene) -> npt.NDArray[np.float32]:
     """What the robot's thermal camera reads now, degC (emissivity, smoke and noise included)."""
     sim, hz = scene.sim, scene.hazards
-    img = sim.thermal.temperature_image(sim.data, scene.robot.camera_id, hz.geom_temperatures(sim.data),
+    img = sim.thermal.temperature_image(sim.data, scene.robot.thermal_camera_id, hz.geom_temperatures(sim.data),
                                         hz.emissivity, hz.ambient, hz.puffs)
     return img.astype(np.float32)
 

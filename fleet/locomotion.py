@@ -83,15 +83,9 @@ class Locomotion(ABC):
         """The robot's current base pose and body-frame velocity."""
 
     @abstractmethod
-    def place(self, robot: str, x: float, y: float, yaw: float, lean: float = 0.0) -> None:
+    def place(self, robot: str, x: float, y: float, yaw: float) -> None:
         """Put a robot at a pose at once, standing still, without a collision check; leaves
-        MjData kinematics current. Data-set rendering aims the head camera this way.
-
-        Args:
-            lean: radians the base tilts back about its lateral axis (the G1 leaning at the
-                waist, which the model does not articulate), so the head camera, mounted 15 deg
-                down, can look up at overhead pipes. Kept until the next `place`.
-        """
+        MjData kinematics current. Data-set rendering aims the cameras this way."""
 
     @abstractmethod
     def collisions(self, robot: str) -> int:
@@ -154,7 +148,6 @@ class KinematicLocomotion(Locomotion):
         self._pose = np.array([r.spawn for r in self._robots], dtype=float).reshape(n, 3)
         self._vel = np.zeros((n, 3))
         self._cmd = np.zeros((n, 3))
-        self._lean = np.zeros(n)
         # Random phases so robots do not march in lockstep.
         self._phase = (rng or np.random.default_rng(0)).uniform(0.0, 1.0, n)
         self._collisions = np.zeros(n, dtype=np.int64)
@@ -190,10 +183,9 @@ class KinematicLocomotion(Locomotion):
         return BaseState(float(x), float(y), _wrap(float(yaw)), self._cfg.standing_height,
                          float(vx), float(vy), float(wz))
 
-    def place(self, robot: str, x: float, y: float, yaw: float, lean: float = 0.0) -> None:
+    def place(self, robot: str, x: float, y: float, yaw: float) -> None:
         i = self._slot[robot]
         self._pose[i] = (x, y, _wrap(yaw))
-        self._lean[i] = lean
         self._vel[i] = self._cmd[i] = 0.0
         self._write(i)
         mujoco.mj_kinematics(self._model, self._data)
@@ -278,11 +270,8 @@ class KinematicLocomotion(Locomotion):
         r = self._robots[i]
         x, y, yaw = self._pose[i]
         q = self._data.qpos
-        # Yaw about z, then the lean: a pitch of -lean about the body's y axis (nose up).
-        cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-        cp, sp = math.cos(-self._lean[i] / 2), math.sin(-self._lean[i] / 2)
         q[r.free_qpos: r.free_qpos + 7] = (x, y, self._cfg.standing_height,
-                                           cy * cp, -sy * sp, cy * sp, sy * cp)
+                                           math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
         angles = gait_joint_targets(self._phase[i], *self._vel[i])
         present = r.joint_qpos >= 0
         q[r.joint_qpos[present]] = angles[present]

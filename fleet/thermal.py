@@ -205,8 +205,8 @@ class ThermalCamera:
                 geom_temp: npt.NDArray[np.float64], emissivity: npt.NDArray[np.float64],
                 ambient: float, puffs: list = ()) -> ThermalFrame:
         """Render, encode (ValueError on a non-finite temperature) and wrap one frame."""
-        img = self.temperature_image(data, robot.camera_id, geom_temp, emissivity, ambient, puffs)
-        pos, rot = camera_pose_cv(data, robot.camera_id)
+        img = self.temperature_image(data, robot.thermal_camera_id, geom_temp, emissivity, ambient, puffs)
+        pos, rot = camera_pose_cv(data, robot.thermal_camera_id)
         return ThermalFrame(robot_id=robot.robot_id, stamp=stamp, intrinsics=self.intrinsics,
                             camera_position=pos, camera_rotation=tuple(float(v) for v in rot.ravel()),
                             centikelvin=encode_centikelvin(img))

@@ -38,6 +38,12 @@ MAX_ROBOTS = 30
 
 HEAD_CAMERA = "head_camera"
 """Name of the head camera inside a robot model (added at a default mount if missing)."""
+THERMAL_CAMERA = "thermal_camera"
+"""The radiometric camera, added to every robot model above the head camera."""
+THERMAL_PITCH_DEG = 10.0
+"""The thermal camera looks this far above the horizon: pipe racks run overhead (3-4 m); with
+the Lepton's 43 deg vertical field it sees a rack at 3.4 m from 3.4 m away on, and a flame
+half a metre tall 4 m ahead."""
 
 NEAR_CLIP = 0.02
 """Metres; MuJoCo's default (1 % of the model extent) would clip walls a robot stands at."""
@@ -81,6 +87,7 @@ class RobotIndex:
             model lacks that joint (a user's 23-DoF G1, say).
         geom_ids: every geom of the robot.
         camera_id: the head camera.
+        thermal_camera_id: the thermal camera.
         spawn: (x, y, yaw) spawn pose, metres and radians.
     """
 
@@ -90,6 +97,7 @@ class RobotIndex:
     joint_qpos: npt.NDArray[np.int64]
     geom_ids: npt.NDArray[np.int64]
     camera_id: int
+    thermal_camera_id: int
     spawn: tuple[float, float, float]
 
 
@@ -175,6 +183,7 @@ def build_world(
 
     robot_spec = load_g1_spec(g1_model)
     _ensure_head_camera(robot_spec)
+    _add_thermal_camera(robot_spec)
     for rid, (x, y, yaw) in zip(robot_ids, spawns):
         attach_g1(spec, robot_spec, f"{rid}/", (x, y), yaw)
     _assign_robot_collision_bits(spec, robot_ids)
@@ -434,14 +443,26 @@ def _ensure_head_camera(robot: mujoco.MjSpec) -> None:
     """Give a user's G1 model a head camera if it lacks one (the D435 mount on the torso)."""
     if any(c.name == HEAD_CAMERA for c in robot.cameras):
         return
+    _add_camera(robot, HEAD_CAMERA, 0.0, -15.0, 58.0)
+
+
+def _add_thermal_camera(robot: mujoco.MjSpec) -> None:
+    """The Lepton on the torso, 6 cm above the D435 mount, tilted up at the pipe racks."""
+    if not any(c.name == THERMAL_CAMERA for c in robot.cameras):
+        _add_camera(robot, THERMAL_CAMERA, 0.06, THERMAL_PITCH_DEG, 43.0)
+
+
+def _add_camera(robot: mujoco.MjSpec, name: str, rise: float, pitch_deg: float, fovy: float) -> None:
+    """A camera on the torso (the root body where there is none) looking along body +x,
+    pitched `pitch_deg` up (negative: down), `rise` metres above the head-camera mount."""
     torso = robot.body("torso_link")
     if torso is not None:
-        mount, pos = torso, [0.0576, 0.0175, 0.4299]
+        mount, pos = torso, [0.0576, 0.0175, 0.4299 + rise]
     else:
-        mount, pos = find_root_body(robot), [0.06, 0.0, 0.45]
-    # Looks forward along body +x, 15 degrees down; x right, y up as MuJoCo cameras are.
-    cam = mount.add_camera(name=HEAD_CAMERA, pos=pos, fovy=58.0)
-    s, c = math.sin(math.radians(15)), math.cos(math.radians(15))
+        mount, pos = find_root_body(robot), [0.06, 0.0, 0.45 + rise]
+    cam = mount.add_camera(name=name, pos=pos, fovy=fovy)
+    # x right, y up as MuJoCo cameras are; the camera looks along -z.
+    s, c = math.sin(math.radians(-pitch_deg)), math.cos(math.radians(-pitch_deg))
     cam.alt.type = mujoco.mjtOrientation.mjORIENTATION_XYAXES
     cam.alt.xyaxes = [0, -1, 0, s, 0, c]
 
@@ -490,6 +511,7 @@ def _index(model: mujoco.MjModel, robot_ids: Sequence[str],
             joint_qpos=joint_qpos,
             geom_ids=np.flatnonzero(body_root[model.geom_bodyid] == root),
             camera_id=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, f"{rid}/{HEAD_CAMERA}"),
+            thermal_camera_id=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, f"{rid}/{THERMAL_CAMERA}"),
             spawn=spawn,
         ))
     floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")

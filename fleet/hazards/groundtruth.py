@@ -58,8 +58,9 @@ class GroundTruth:
 
 def ground_truth(hazards: Hazards, seg: SegmentationCamera, data: mujoco.MjData, robot: RobotIndex,
                  intrinsics: CameraIntrinsics, camera: str, stamp: float) -> GroundTruth:
-    ids = seg.render(data, robot.camera_id, intrinsics, smoke=False)
-    ids_smoke = seg.render(data, robot.camera_id, intrinsics, smoke=True)
+    camera_id = robot.thermal_camera_id if camera == "thermal" else robot.camera_id
+    ids = seg.render(data, camera_id, intrinsics, smoke=False)
+    ids_smoke = seg.render(data, camera_id, intrinsics, smoke=True)
     temps = hazards.geom_temperatures(data)
     temperature = np.append(temps, hazards.ambient)[ids].astype(np.float32)
     owner = hazards.geom_owner
@@ -86,5 +87,5 @@ def ground_truth(hazards: Hazards, seg: SegmentationCamera, data: mujoco.MjData,
             attrs = {"stage": f["stage"], "hrr_kw": f["hrr_kw"], "smoke": f["smoke"]}
         instances.append(Instance(kind, hid, (int(us.min()), int(vs.min()), int(us.max()), int(vs.max())),
                                   mask, attrs))
-    pos, rot = camera_pose_cv(data, robot.camera_id)
+    pos, rot = camera_pose_cv(data, camera_id)
     return GroundTruth(robot.robot_id, stamp, camera, intrinsics, pos, rot, instances, temperature, ids)

@@ -108,12 +108,12 @@ def test_place_puts_the_base_at_the_pose() -> None:
     root = world.index.robot("g1_0").free_qpos
     assert data.qpos[root:root + 2] == pytest.approx([20.0, 22.0])
     mujoco.mj_camlight(world.model, data)
-    cam = world.index.robot("g1_0").camera_id
-    level = data.cam_xmat[cam].reshape(3, 3)[:, 2].copy()  # MuJoCo cameras look along -z
-    loco.place("g1_0", 20.0, 22.0, 1.0, lean=math.radians(30))
-    mujoco.mj_camlight(world.model, data)
-    leaned = data.cam_xmat[cam].reshape(3, 3)[:, 2]
-    assert -leaned[2] > -level[2] + 0.3  # the view tilted up
+    # MuJoCo cameras look along -z: the head camera 15 deg down, the thermal one 10 deg up.
+    robot = world.index.robot("g1_0")
+    head, thermal = (-data.cam_xmat[c].reshape(3, 3)[:, 2] for c in (robot.camera_id, robot.thermal_camera_id))
+    assert math.degrees(math.asin(head[2])) == pytest.approx(-15.0, abs=0.5)
+    assert math.degrees(math.asin(thermal[2])) == pytest.approx(10.0, abs=0.5)
+    assert head[:2] / np.linalg.norm(head[:2]) == pytest.approx([math.cos(1.0), math.sin(1.0)], abs=1e-3)
 
 
 def test_parse_seeds_and_split() -> None:
