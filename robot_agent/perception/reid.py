@@ -1,0 +1,109 @@
+"""Person re-identification: a person crop -> a 512-D appearance embedding (the paper's Re-ID).
+
+The network (trained by `robot_agent.perception.train_reid`, exported to ONNX) runs on
+onnxruntime on one thread, so it shares the robot's CPU predictably. Embeddings are
+L2-normalised, so the cosine similarity the personnel database matches on (threshold 0.7)
+is a dot product.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+import onnxruntime as ort
+
+from shared.datasets import CROP_H, CROP_W
+
+EMBEDDING_DIM = 512
+DEFAULT_WEIGHTS = Path(__file__).parent / "weights" / "reid.onnx"
+INPUT_NAME = "crops"
+"""The ONNX graph's input: (N, 3, CROP_H, CROP_W) float32 RGB in 0..1 (it normalises itself)."""
+
+
+class ReidEncoder:
+    """Embeds RGB person crops with an ONNX re-identification network."""
+
+    def __init__(self, weights: str | os.PathLike = DEFAULT_WEIGHTS) -> None:
+        if not Path(weights).is_file():
+            raise FileNotFoundError(f"re-id weights {weights} not found (train them with "
+                                    "python -m robot_agent.perception.train_reid)")
+        options = ort.SessionOptions()
+        options.intra_op_num_threads = 1
+        options.inter_op_num_threads = 1
+        self._session = ort.InferenceSession(str(weights), options, providers=["CPUExecutionProvider"])
+        self._output = self._session.get_outputs()[0].name
+        dim = self._session.get_outputs()[0].shape[-1]
+        if dim != EMBEDDING_DIM:
+            raise ValueError(f"{weights}: embeds {dim}-D, expected {EMBEDDING_DIM}-D")
+
+    def embed(self, crops: npt.ArrayLike | list[npt.NDArray[np.uint8]]) -> npt.NDArray[np.float32]:
+        """(N, 512) unit-norm embeddings of N uint8 RGB crops, each (H, W, 3) of any size
+        (a list of differently sized crops, or one (N, H, W, 3) array)."""
+        batch = prepare(crops)
+        if len(batch) == 0:
+            return np.zeros((0, EMBEDDING_DIM), np.float32)
+        out = self._session.run([self._output], {INPUT_NAME: batch})[0].astype(np.float32)
+        return normalise(out)
+
+
+def prepare(crops: npt.ArrayLike | list[npt.NDArray[np.uint8]]) -> npt.NDArray[np.float32]:
+    """Validate uint8 RGB crops and resize them to the network's (N, 3, CROP_H, CROP_W) 0..1 input."""
+    if isinstance(crops, np.ndarray):
+        if crops.ndim == 3:
+            raise ValueError(f"crops shape {crops.shape}: expected a batch (N, H, W, 3) "
+                             "(wrap a single image in a list)")
+        items = list(crops) if crops.ndim == 4 else [crops]
+    else:
+        items = [np.asarray(c) for c in crops]
+    out = np.empty((len(items), CROP_H, CROP_W, 3), np.uint8)
+    for i, c in enumerate(items):
+        if c.dtype != np.uint8:
+            raise ValueError(f"crop {i}: dtype {c.dtype}, expected uint8 RGB")
+        if c.ndim != 3 or c.shape[2] != 3 or c.shape[0] < 2 or c.shape[1] < 2:
+            raise ValueError(f"crop {i}: shape {c.shape}, expected (H, W, 3) with H, W >= 2")
+        out[i] = c if c.shape[:2] == (CROP_H, CROP_W) else cv2.resize(c, (CROP_W, CROP_H),
+                                                                       interpolation=cv2.INTER_AREA)
+    return np.ascontiguousarray(out.transpose(0, 3, 1, 2), dtype=np.float32) / 255.0
+
+
+def normalise(v: npt.NDArray[np.floating]) -> npt.NDArray[np.float32]:
+    """Rows scaled to unit L2 norm (a zero row stays zero)."""
+    v = np.asarray(v, np.float32)
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return v / np.maximum(n, 1e-12)
+
+
+def cosine(a: npt.ArrayLike, b: npt.ArrayLike) -> npt.NDArray[np.float32] | float:
+    """Cosine similarity of two vectors (a float) or of every row of a with every row of b (a matrix)."""
+    a, b = np.asarray(a, np.float32), np.asarray(b, np.float32)
+    sim = normalise(np.atleast_2d(a)) @ normalise(np.atleast_2d(b)).T
+    return float(sim[0, 0]) if a.ndim == 1 and b.ndim == 1 else sim
+
+
+def crop(rgb: npt.NDArray[np.uint8], box: tuple[int, int, int, int]) -> npt.NDArray[np.uint8]:
+    """The person in inclusive pixel box (u0, v0, u1, v1) of an (H, W, 3) frame, widened or
+    heightened about its centre to the crops' 2:1 aspect so resizing does not squash the
+    person; the part outside the frame is padded black."""
+    if rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise ValueError(f"frame shape {rgb.shape}, expected (H, W, 3)")
+    u0, v0, u1, v1 = (int(x) for x in box)
+    if u1 < u0 or v1 < v0:
+        raise ValueError(f"empty box {box}")
+    w, h = u1 - u0 + 1, v1 - v0 + 1
+    aspect = CROP_H / CROP_W
+    if h < aspect * w:
+        h = round(aspect * w)
+    else:
+        w = round(h / aspect)
+    top = (v0 + v1 + 1) // 2 - h // 2
+    left = (u0 + u1 + 1) // 2 - w // 2
+    out = np.zeros((h, w, 3), np.uint8)
+    fv0, fv1 = max(top, 0), min(top + h, rgb.shape[0])
+    fu0, fu1 = max(left, 0), min(left + w, rgb.shape[1])
+    if fv1 > fv0 and fu1 > fu0:
+        out[fv0 - top:fv1 - top, fu0 - left:fu1 - left] = rgb[fv0:fv1, fu0:fu1]
+    return out

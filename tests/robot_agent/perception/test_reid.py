@@ -1,0 +1,77 @@
+"""The re-id encoder: input checks, crop geometry, and the committed weights on rendered people."""
+
+import numpy as np
+import pytest
+
+from robot_agent.perception.reid import EMBEDDING_DIM, ReidEncoder, cosine, crop
+from shared.datasets import Dataset
+from tests.support.reid_data import ENROL, QUERY, render_reid
+
+
+@pytest.fixture(scope="module")
+def encoder():
+    return ReidEncoder()
+
+
+@pytest.fixture(scope="module")
+def roster(tmp_path_factory):
+    base = tmp_path_factory.getbasetemp()
+    return Dataset(render_reid(base, ENROL), "reid"), Dataset(render_reid(base, QUERY), "reid")
+
+
+def test_embeddings_are_unit_512d_for_any_crop_size(encoder):
+    rng = np.random.default_rng(0)
+    crops = [rng.integers(0, 256, (h, w, 3), dtype=np.uint8) for h, w in ((128, 64), (40, 17), (300, 160))]
+    emb = encoder.embed(crops)
+    assert emb.shape == (3, EMBEDDING_DIM) and emb.dtype == np.float32
+    np.testing.assert_allclose(np.linalg.norm(emb, axis=1), 1.0, rtol=1e-5)
+    np.testing.assert_allclose(encoder.embed(np.stack([crops[0]]))[0], emb[0], atol=1e-5)
+    assert encoder.embed([]).shape == (0, EMBEDDING_DIM)
+
+
+@pytest.mark.parametrize("bad, message", [
+    (np.zeros((1, 128, 64, 3), np.float32), "uint8"),
+    (np.zeros((1, 128, 64), np.uint8), "shape"),
+    (np.zeros((1, 128, 64, 4), np.uint8), "shape"),
+    ([np.zeros((1, 64, 3), np.uint8)], "shape"),
+    (np.zeros((128, 64, 3), np.uint8), "batch"),
+])
+def test_embed_rejects_bad_crops(encoder, bad, message):
+    with pytest.raises(ValueError, match=message):
+        encoder.embed(bad)
+
+
+def test_missing_weights_say_how_to_train(tmp_path):
+    with pytest.raises(FileNotFoundError, match="train_reid"):
+        ReidEncoder(tmp_path / "none.onnx")
+
+
+def test_crop_pads_a_box_to_two_to_one_about_its_centre():
+    frame = np.arange(120 * 160 * 3, dtype=np.uint32).reshape(120, 160, 3).astype(np.uint8)
+    c = crop(frame, (70, 20, 89, 39))  # 20 x 20 box -> 20 wide, 40 tall
+    assert c.shape == (40, 20, 3)
+    np.testing.assert_array_equal(c, frame[10:50, 70:90])
+    edge = crop(frame, (0, 0, 9, 59))  # 10 x 60 -> 30 x 60, 10 px hanging off the left
+    assert edge.shape == (60, 30, 3)
+    assert not edge[:, :10].any()
+    np.testing.assert_array_equal(edge[:, 10:], frame[0:60, 0:20])
+    assert crop(frame, (0, 0, 0, 0)).shape[0] == 2 * crop(frame, (0, 0, 0, 0)).shape[1]
+    with pytest.raises(ValueError, match="empty box"):
+        crop(frame, (10, 10, 5, 20))
+
+
+def test_cosine():
+    assert cosine([1, 0], [0, 2]) == pytest.approx(0.0)
+    assert cosine([1, 1], [2, 2]) == pytest.approx(1.0)
+    assert cosine(np.eye(3), np.eye(3)[:2]).shape == (3, 2)
+
+
+def test_a_worker_is_nearest_to_their_own_enrolment_photos(encoder, roster):
+    enrol, query = roster
+    e = encoder.embed(enrol.arrays["crops"])
+    q = encoder.embed(query.arrays["crops"])
+    enrol_ids = np.array([lab["identity"] for lab in enrol.labels])
+    workers = [i for i, lab in enumerate(query.labels) if lab["role"]]
+    nearest = enrol_ids[np.argmax(cosine(q[workers], e), axis=1)]
+    truth = np.array([query.labels[i]["identity"] for i in workers])
+    assert np.mean(nearest == truth) >= 0.8
