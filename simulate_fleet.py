@@ -13,10 +13,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
+import shutil
 import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from dataclasses import dataclass
@@ -31,6 +34,8 @@ SCENARIOS = ("patrol", "fire", "thermal", "intruder", "mixed")
 """fleet.scenarios.SCENARIOS (not imported: this launcher imports no wing; a test keeps them equal)."""
 LOCOMOTION = ("kinematic",)
 STOP_GRACE_S = 4.0
+ENROL_PHOTOS = 48
+"""Photos of the roster rendered for enrolment (six per worker)."""
 """SIGTERM-to-SIGKILL grace per child; all children are signalled at once, so the whole
 fleet is down well within the 5 s the command-line contract promises."""
 
@@ -86,7 +91,20 @@ def free_endpoint() -> str:
         return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
-def children(args: argparse.Namespace, endpoint: str) -> list[Child]:
+def enrol_roster(run_dir: Path, seed: int) -> Path:
+    """The plant's personnel database for this run: the simulator renders each roster worker's
+    enrolment photos, the robot side enrols them, as HR would on a real site."""
+    photos, db = run_dir / "roster_photos", run_dir / "personnel.db"
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    for argv in (["-m", "fleet.dataset", "reid", "--roster", "--seeds", str(seed), "--samples", str(ENROL_PHOTOS),
+                  "--out", str(photos), "--quiet"],
+                 ["-m", "robot_agent.memory.personnel", "--db", str(db), "enroll", "--dataset", str(photos)]):
+        subprocess.run([sys.executable, *argv], cwd=Path(__file__).parent, env=env, check=True,
+                       stdout=subprocess.DEVNULL)
+    return db
+
+
+def children(args: argparse.Namespace, endpoint: str, run_dir: Path, personnel: Path | None) -> list[Child]:
     common = ["--mode", "client", "--connect", endpoint, "--site", args.site]
     sync = ["--sync"] if args.sync else []
     robot_ids = [f"g1_{i}" for i in range(args.robots)]
@@ -99,8 +117,10 @@ def children(args: argparse.Namespace, endpoint: str) -> list[Child]:
            "--locomotion", args.locomotion, "--scenario", args.scenario, *sync]
     if args.no_cameras:
         sim.append("--no-cameras")
+    # Each simulated robot starts fresh: its own alert outbox and thermal baselines, in the run's folder.
+    perception = ["--personnel-db", str(personnel)] if personnel else ["--no-perception"]
     agents = [Child(rid, ["-m", "robot_agent", "--id", rid, *common, "--facility", args.facility,
-                          "--seed", str(args.seed + i), *sync])
+                          "--seed", str(args.seed + i), "--state-dir", str(run_dir / rid), *perception, *sync])
               for i, rid in enumerate(robot_ids)]
     return [Child("control_center", center), *agents, Child("fleet.sim", sim)]
 
@@ -148,6 +168,7 @@ def main(argv: list[str] | None = None) -> int:
     crashed: list[str] = []
     started = time.monotonic()
     recorder = session = None
+    run_dir = Path(tempfile.mkdtemp(prefix="safeguard-fleet-"))
     try:
         procs["router"] = start(Child("router", ["-m", "shared.router", "--listen", endpoint]))
         wait_router(endpoint, procs["router"])
@@ -155,7 +176,8 @@ def main(argv: list[str] | None = None) -> int:
         # The recorder subscribes before anything else starts, so the report misses nothing.
         session = open_session(TransportConfig(mode="client", connect=(endpoint,)))
         recorder = RunRecorder(session, Keys(args.site))
-        for child in children(args, endpoint):
+        personnel = None if args.no_cameras else enrol_roster(run_dir, args.seed)
+        for child in children(args, endpoint, run_dir, personnel):
             procs[child.name] = start(child)
         if not args.headless:
             print(f"control center map: http://127.0.0.1:{args.ui_port}", flush=True)
@@ -171,9 +193,12 @@ def main(argv: list[str] | None = None) -> int:
     except RuntimeError as exc:
         print(f"simulate_fleet: {exc}", file=sys.stderr)
         crashed = crashed or ["router"]
+    except subprocess.CalledProcessError as exc:
+        print(f"simulate_fleet: enrolling the roster failed: {shlex.join(exc.cmd)}", file=sys.stderr)
+        crashed = ["enrolment"]
     finally:
         stop_all(procs)
-        for name in crashed:
+        for name in (n for n in crashed if n in procs):
             print(f"simulate_fleet: {name} exited unexpectedly with code {procs[name].returncode}",
                   file=sys.stderr)
         if recorder is not None:
@@ -193,6 +218,7 @@ def main(argv: list[str] | None = None) -> int:
                 args.report.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
         if session is not None:
             session.close()
+        shutil.rmtree(run_dir, ignore_errors=True)
     return 1 if crashed else 0
 
 

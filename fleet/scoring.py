@@ -9,9 +9,10 @@ Matching rules, per hazard type (the paper's table: fire, smoke, thermal anomaly
   `INSIDE_MATCH`): a flame seen as two boxes is one hazard found, not a false alarm. A true
   instance is recalled when some true-positive prediction matches it.
 * intruder: a person the personnel database does not know. True instances are the visible
-  unauthorised people; a person prediction flagged intruder that matches a worker (or no
-  one) is a false alarm, and an intruder never flagged is a miss. The curve sweeps the
-  prediction's `intruder_score`.
+  unauthorised people at least `MIN_PERSON_HEIGHT_PX` tall (smaller people are too few pixels
+  to identify at 160 x 120, ~8 m away, and are ignore regions); a person prediction flagged
+  intruder that matches a worker (or no one) is a false alarm, and an intruder never flagged
+  is a miss. The curve sweeps the prediction's `intruder_score`.
 * thermal anomaly: one decision per view (baseline and current pair). A warning on a view
   with a true hot spot is a true positive when its box overlaps the true box (IoU > 0).
 
@@ -31,6 +32,7 @@ from shared.datasets import Box, box_area, box_iou
 MIN_PIXELS = 30
 IOU_MATCH = 0.3
 INSIDE_MATCH = 0.7
+MIN_PERSON_HEIGHT_PX = 24
 HAZARD_TYPES = ("fire", "smoke", "thermal", "intruder")
 
 
@@ -46,6 +48,8 @@ class Counts:
     fp: int = 0
     recalled: int = 0
     latency_ms: list[float] = field(default_factory=list)
+    localization_m: list[float] = field(default_factory=list)
+    """Horizontal distance from each located true-positive prediction to its instance's true position."""
 
     def add(self, score: float, correct: bool, flagged: bool = True) -> None:
         self.scores.append(score)
@@ -95,11 +99,14 @@ class Counts:
 
     def summary(self) -> dict[str, Any]:
         lat = np.asarray(self.latency_ms, dtype=np.float64)
+        err = np.asarray(self.localization_m, dtype=np.float64)
         return {"precision": round(self.precision, 4), "recall": round(self.recall, 4), "f1": round(self.f1, 4),
                 "ap": round(self.average_precision(), 4), "positives": self.positives, "tp": self.tp,
                 "fp": self.fp, "recalled": self.recalled,
                 "latency_ms_median": round(float(np.median(lat)), 2) if lat.size else None,
-                "latency_ms_mean": round(float(lat.mean()), 2) if lat.size else None}
+                "latency_ms_mean": round(float(lat.mean()), 2) if lat.size else None,
+                "localization_m_median": round(float(np.median(err)), 3) if err.size else None,
+                "localization_m_p90": round(float(np.percentile(err, 90)), 3) if err.size else None}
 
 
 def _matches(pred: Box, truth: Box) -> bool:
@@ -125,7 +132,7 @@ def score_detection(labels: list[dict], predictions: list[dict]) -> dict[str, Co
         dets = pred.get("detections", [])
         for kind in ("fire", "smoke"):
             _score_instances(out[kind], [i for i in label["instances"] if i["kind"] == kind],
-                             [(d["confidence"], _box(d["box"])) for d in dets if d["kind"] == kind])
+                             [(d["confidence"], _box(d["box"]), d.get("world")) for d in dets if d["kind"] == kind])
         people = [i for i in label["instances"] if i["kind"] == "person"]
         flagged = [(float(d.get("intruder_score", 0.0)), _box(d["box"]), bool(d.get("intruder")))
                    for d in dets if d["kind"] == "person"]
@@ -135,26 +142,33 @@ def score_detection(labels: list[dict], predictions: list[dict]) -> dict[str, Co
     return out
 
 
-def _score_instances(c: Counts, truths: list[dict], preds: list[tuple[float, Box]]) -> None:
-    real = [_box(t["box"]) for t in truths if t["pixels"] >= MIN_PIXELS]
+def _score_instances(c: Counts, truths: list[dict], preds: list[tuple[float, Box, Any]]) -> None:
+    kept = [t for t in truths if t["pixels"] >= MIN_PIXELS]
+    real = [_box(t["box"]) for t in kept]
     ignored = [_box(t["box"]) for t in truths if t["pixels"] < MIN_PIXELS]
     c.positives += len(real)
     found = [False] * len(real)
-    for conf, box in preds:
+    for conf, box, world in preds:
         hits = [i for i, t in enumerate(real) if _matches(box, t)]
         if not hits and any(_matches(box, t) for t in ignored):
             continue
         for i in hits:
             found[i] = True
+        if hits and world is not None and kept[hits[0]].get("world") is not None:
+            truth = kept[max(hits, key=lambda i: box_iou(box, real[i]))]["world"]
+            c.localization_m.append(float(np.hypot(world[0] - truth[0], world[1] - truth[1])))
         c.add(float(conf), bool(hits))
     c.recalled += sum(found)
 
 
 def _score_intruders(c: Counts, people: list[dict], preds: list[tuple[float, Box, bool]]) -> None:
-    visible = [p for p in people if p["pixels"] >= MIN_PIXELS]
-    intruders = [_box(p["box"]) for p in visible if not p.get("authorized", True)]
-    workers = [_box(p["box"]) for p in visible if p.get("authorized", True)]
-    small = [_box(p["box"]) for p in people if p["pixels"] < MIN_PIXELS]
+    def identifiable(p: dict) -> bool:
+        b = _box(p["box"])
+        return p["pixels"] >= MIN_PIXELS and b[3] - b[1] + 1 >= MIN_PERSON_HEIGHT_PX
+
+    intruders = [_box(p["box"]) for p in people if identifiable(p) and not p.get("authorized", True)]
+    workers = [_box(p["box"]) for p in people if identifiable(p) and p.get("authorized", True)]
+    small = [_box(p["box"]) for p in people if not identifiable(p)]
     c.positives += len(intruders)
     found = [False] * len(intruders)
     for score, box, flagged in preds:

@@ -1,13 +1,17 @@
 """The robot agent: wires the layers on one loop and one clock.
 
 It sees only what its sensors publish (odometry, RGB-D) and the control center's tasks, and
-acts only through velocity commands and messages. `python -m robot_agent --id g1_0 ...`.
+acts only through velocity commands and messages. Each RGB-D frame feeds the obstacle layer
+and the perception pipeline (fire, smoke, people, re-identification); confirmed hazards are
+alerted. `python -m robot_agent --id g1_0 ...`.
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import os
+from pathlib import Path
 import signal
 import threading
 from dataclasses import dataclass
@@ -15,10 +19,18 @@ from dataclasses import dataclass
 import numpy as np
 import zenoh
 
-from robot_agent.action.alerts import AlertSender
+from robot_agent.action.alerts import AlertSender, default_state_dir
 from robot_agent.action.locomotion import make_locomotion
+from robot_agent.decision.hazard_watch import HazardAlert, HazardWatch
 from robot_agent.decision.patrol import Patrol
+from robot_agent.decision.thermal_watch import ThermalWatch
+from robot_agent.memory.baselines import BaselineStore
+from robot_agent.memory.personnel import PersonnelDatabase
 from robot_agent.perception.depth import DepthDecodeError, obstacle_points
+from robot_agent.perception.fire_smoke import FireSmokeDetector
+from robot_agent.perception.pipeline import FrameError, Perception
+from robot_agent.perception.reid import ReidEncoder
+from robot_agent.perception.thermal import ThermalFrameError
 from robot_agent.planning.mppi import MPPI, MPPIConfig
 from robot_agent.planning.navigator import Navigator
 from robot_agent.planning.obstacle_layer import ObstacleLayer
@@ -29,7 +41,7 @@ from shared.g1 import G1_BODY_RADIUS, G1_MAX_LATERAL_SPEED, G1_MAX_YAW_RATE, G1_
 from shared.keys import Keys
 from shared.messages import (
     MAX_PATH_POINTS, MAX_RECENT_VISITS, CheckpointVisit, ClockTick, Odometry, PatrolTask, Pose2D, RgbdFrame,
-    RobotState, check_id,
+    RobotState, ThermalFrame, check_id,
 )
 from shared.codec import encode
 from shared.transport import (
@@ -39,6 +51,8 @@ from shared.transport import (
 log = logging.getLogger("robot_agent")
 SENSOR_WAIT_S = 5.0
 """Sync mode: how long to wait for a tick's sensor data before going on without it."""
+THERMAL_MAX_AGE_S = 0.5
+"""A thermal frame older than this at a checkpoint was taken elsewhere."""
 LISTENER_WAIT_S = 10.0
 """Sync mode: how long to wait for the control center's subscription before joining the ticks."""
 
@@ -59,6 +73,10 @@ class AgentConfig:
         inflation_margin: clearance kept beyond the body radius by the global planner, metres.
         locomotion: locomotion backend name.
         state_dir: the alert sequence number and outbox; None: ~/.cache/safeguard/{robot_id}.
+        perception: run the hazard detectors on each RGB-D frame.
+        personnel_db: the personnel database (SQLite) people are recognised against; None:
+            nobody is known, and everyone in a restricted zone is an intruder.
+        utc_offset_h: plant local time minus fleet time, hours (zone access hours are local).
     """
 
     robot_id: str
@@ -72,6 +90,9 @@ class AgentConfig:
     inflation_margin: float = 0.15
     locomotion: str = "kinematic"
     state_dir: str | None = None
+    perception: bool = True
+    personnel_db: str | None = None
+    utc_offset_h: float = 0.0
 
     @property
     def period(self) -> float:
@@ -92,6 +113,7 @@ class _Inbox:
         self._lockstep = lockstep
         self.odom: Odometry | None = None
         self.frame: RgbdFrame | None = None
+        self.thermal: ThermalFrame | None = None
         self._tasks: list[PatrolTask] = []
 
     def put(self, attr: str, value: object) -> None:
@@ -100,10 +122,11 @@ class _Inbox:
             self._lock.notify_all()
 
     def wait_sensors(self, kinds: list[str], stamp: float, timeout: float) -> bool:
-        """Wait until odometry (and a frame, if listed) stamped `stamp` or later are in."""
+        """Wait until odometry (and RGB-D and thermal frames, if listed) stamped `stamp` or later are in."""
         def arrived() -> bool:
             return ((self.odom is not None and self.odom.stamp >= stamp)
-                    and ("rgbd" not in kinds or (self.frame is not None and self.frame.stamp >= stamp)))
+                    and ("rgbd" not in kinds or (self.frame is not None and self.frame.stamp >= stamp))
+                    and ("thermal" not in kinds or (self.thermal is not None and self.thermal.stamp >= stamp)))
 
         with self._lock:
             return self._lock.wait_for(arrived, timeout)
@@ -139,6 +162,15 @@ class Agent:
         self.patrol = Patrol(facility)
         self.locomotion = make_locomotion(config.locomotion, session, keys, config.robot_id)
         self.alerts = AlertSender(session, keys, config.robot_id, state_dir=config.state_dir)
+        self.perception, self.watch, self._personnel = None, None, None
+        if config.perception:
+            encoder = ReidEncoder()
+            if config.personnel_db is not None:
+                self._personnel = PersonnelDatabase(config.personnel_db, encoder)
+            self.perception = Perception(FireSmokeDetector(), encoder, self._personnel)
+            self.watch = HazardWatch(facility, config.robot_id, utc_offset_h=config.utc_offset_h)
+        state_dir = Path(config.state_dir) if config.state_dir else default_state_dir(config.robot_id)
+        self.thermal_watch = ThermalWatch(facility, BaselineStore(state_dir / "baselines"))
         self.visits: list[CheckpointVisit] = []
         self.drops = DropCounter()
         self._inbox = inbox = _Inbox(lockstep=config.sync)
@@ -150,6 +182,8 @@ class Agent:
                 Odometry, lambda _k, m: inbox.put("odom", m), self.drops)),
             session.declare_subscriber(keys.sensor(rid, "rgbd"), typed_handler(
                 RgbdFrame, lambda _k, m: inbox.put("frame", m), self.drops)),
+            session.declare_subscriber(keys.sensor(rid, "thermal"), typed_handler(
+                ThermalFrame, lambda _k, m: inbox.put("thermal", m), self.drops)),
             session.declare_subscriber(keys.task(rid), typed_handler(
                 PatrolTask, lambda _k, m: inbox.put_task(m), self.drops)),
         ]
@@ -191,6 +225,32 @@ class Agent:
             return
         changed = self.layer.update(points, now, exclude_xy=pose[:2])
         self.navigator.map_changed(changed)
+        if self.perception is None or self.watch is None:
+            return
+        try:
+            sightings = self.perception.rgbd(frame)
+        except FrameError as exc:
+            self.drops.drop(self.keys.sensor(self.config.robot_id, "rgbd"), exc)
+            return
+        for a in self.watch.observe(now, sightings):
+            self._alert(a, now, rgb_jpeg=frame.rgb_jpeg)
+
+    def _inspect_pipes(self, checkpoint_id: str, now: float) -> None:
+        """At a checkpoint: the latest thermal frame against the view's baseline."""
+        frame = self._inbox.thermal
+        if frame is None or now - frame.stamp > THERMAL_MAX_AGE_S:
+            return
+        try:
+            alerts = self.thermal_watch.inspect(checkpoint_id, frame, now)
+        except ThermalFrameError as exc:
+            self.drops.drop(self.keys.sensor(self.config.robot_id, "thermal"), exc)
+            return
+        for a in alerts:
+            self._alert(a, now)
+
+    def _alert(self, a: HazardAlert, now: float, rgb_jpeg: bytes = b"") -> None:
+        self.alerts.raise_alert(a.hazard, a.position, stamp=now, severity=a.severity, stage=a.stage,
+                                summary=a.summary, rgb_jpeg=rgb_jpeg, trace=[f"{a.track_id} confirmed", a.summary])
 
     def _patrol(self, pose: tuple[float, float, float], velocity: tuple[float, float, float],
                 now: float) -> None:
@@ -202,6 +262,7 @@ class Agent:
             visit = CheckpointVisit(robot_id=self.config.robot_id, checkpoint_id=patrol.goal.id, stamp=now)
             self.visits = [*self.visits[-(MAX_RECENT_VISITS - 1):], visit]
             put(self._session, self.keys.checkpoint(self.config.robot_id), visit)
+            self._inspect_pipes(patrol.goal.id, now)
             patrol.advance(now)
             self.navigator.clear_goal()
         elif patrol.overdue(now):
@@ -230,6 +291,8 @@ class Agent:
     def close(self) -> None:
         self.locomotion.command(0.0, 0.0, 0.0, 0.0)
         self.alerts.close()
+        if self._personnel is not None:
+            self._personnel.close()
         self._token.undeclare()
         self._state_pub.undeclare()
         for sub in self._subs:
@@ -256,6 +319,9 @@ def parse_args(argv: list[str] | None = None) -> tuple[AgentConfig, argparse.Nam
     p.add_argument("--control-rate", type=float, default=20.0, help="Hz")
     p.add_argument("--locomotion", choices=("kinematic",), default="kinematic")
     p.add_argument("--state-dir", default=None, help="alert outbox and sequence (default ~/.cache/safeguard/ID)")
+    p.add_argument("--no-perception", action="store_true", help="do not run the hazard detectors")
+    p.add_argument("--personnel-db", default=None, help="personnel database (SQLite) to recognise people against")
+    p.add_argument("--utc-offset", type=float, default=0.0, help="plant local time minus UTC, hours")
     add_transport_args(p)
     args = p.parse_args(argv)
     try:
@@ -265,9 +331,14 @@ def parse_args(argv: list[str] | None = None) -> tuple[AgentConfig, argparse.Nam
         p.error(str(exc))
     if not 1.0 <= args.control_rate <= 200.0:
         p.error("--control-rate must be within 1..200 Hz")
+    if not -14.0 <= args.utc_offset <= 14.0:
+        p.error("--utc-offset must be within -14..14 hours")
+    if args.personnel_db is not None and not os.path.isfile(args.personnel_db):
+        p.error(f"--personnel-db {args.personnel_db} does not exist (enrol with python -m robot_agent.memory.personnel)")
     return AgentConfig(robot_id=args.id, facility=args.facility, site=args.site, seed=args.seed,
                        sync=args.sync, control_rate=args.control_rate, locomotion=args.locomotion,
-                       state_dir=args.state_dir), args
+                       state_dir=args.state_dir, perception=not args.no_perception,
+                       personnel_db=args.personnel_db, utc_offset_h=args.utc_offset), args
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -284,7 +355,11 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     with open_session(transport) as session:
-        agent = Agent(config, facility, session)
+        try:
+            agent = Agent(config, facility, session)
+        except (FileNotFoundError, ValueError) as exc:  # weights or personnel database unusable
+            log.error("%s", exc)
+            return 2
         if config.sync and not agent.wait_listeners(LISTENER_WAIT_S):
             log.warning("nobody subscribes to our state after %.0f s; joining the ticks anyway",
                         LISTENER_WAIT_S)

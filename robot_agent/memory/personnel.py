@@ -249,14 +249,18 @@ def _enrolments(ds: Dataset) -> dict[str, tuple[str, bool, list[int]]]:
     return out
 
 
-def _cmd_enroll(db: PersonnelDatabase, args: argparse.Namespace) -> dict[str, Any]:
-    ds = Dataset(args.dataset, "reid")
+def enroll_dataset(db: PersonnelDatabase, ds: Dataset) -> dict[str, Any]:
+    """Enrol every person with a role in a reid data set (the roster's photos), named by identity."""
     people = _enrolments(ds)
     if not people:
-        raise ValueError(f"{args.dataset}: no person with a role to enrol (intruders only?)")
+        raise ValueError(f"{ds.root}: no person with a role to enrol (intruders only?)")
     for pid, (role, authorized, idx) in sorted(people.items()):
         db.enroll(pid, pid, role, ds.arrays["crops"][idx], authorized)
     return {"enrolled": sorted(people), "photos": sum(len(p[2]) for p in people.values())}
+
+
+def _cmd_enroll(db: PersonnelDatabase, args: argparse.Namespace) -> dict[str, Any]:
+    return enroll_dataset(db, Dataset(args.dataset, "reid"))
 
 
 def _cmd_match(db: PersonnelDatabase, args: argparse.Namespace) -> dict[str, Any]:

@@ -85,3 +85,22 @@ def localize(frame: RgbdFrame, box: tuple[int, int, int, int], depth_mm: npt.NDA
         return None
     u0, v0, u1, v1 = box
     return back_project(frame, (u0 + u1) / 2.0, (v0 + v1) / 2.0, z)
+
+
+def localize_mask(frame: RgbdFrame, mask: npt.NDArray[np.bool_], depth_mm: npt.NDArray[np.uint16], *,
+                  min_returns: int = 3) -> tuple[float, float, float] | None:
+    """Facility-frame centre of the object a pixel mask covers, None without depth returns on it.
+
+    The camera sees the object's front: the mask's centroid at the median depth of its returns,
+    pushed back along the optical axis by half the object's width (a flame, a plume or a person
+    is about as deep as it is wide), so a fire is placed at its seat, not on its near side.
+    """
+    if mask.shape != depth_mm.shape:
+        raise ValueError(f"mask {mask.shape} and depth {depth_mm.shape} differ in size")
+    vs, us = np.nonzero(mask & (depth_mm > 0))
+    if len(vs) < min_returns:
+        return None
+    z = float(np.median(depth_mm[vs, us])) / 1000.0
+    cols = np.nonzero(mask.any(axis=0))[0]
+    half_width = (cols[-1] - cols[0] + 1) * z / frame.intrinsics.fx / 2.0
+    return back_project(frame, float(us.mean()), float(vs.mean()), z + half_width)

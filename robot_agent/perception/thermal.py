@@ -235,21 +235,53 @@ def pipe_profile(frame: ThermalFrame, pipe: Pipe, temp_c: npt.ArrayLike | None =
     rows = np.clip(v.astype(int), 0, k.height - 1)
     temp = img[rows, cols]
     delta = None if base is None else (temp - base[rows, cols])
-    vals = delta if delta is not None else temp
-    peak = -1
-    if len(vals):
-        w = max(1, int(smooth) | 1)
-        sm = np.convolve(vals, np.ones(w) / w, mode="same") if len(vals) >= w else vals
-        peak = int(np.argmax(sm))
-        # A valve body reads one temperature across its width: take the centre of the
-        # contiguous half-maximum run around the maximum, not its first sample.
-        floor = float(np.median(sm))
-        half = floor + 0.5 * (float(sm[peak]) - floor)
-        lo = hi = peak
-        while lo > 0 and sm[lo - 1] >= half and s[peak] - s[lo - 1] < 3.0:
-            lo -= 1
-        while hi < len(sm) - 1 and sm[hi + 1] >= half and s[hi + 1] - s[peak] < 3.0:
-            hi += 1
-        centre = 0.5 * (s[lo] + s[hi])
-        peak = lo + int(np.argmin(np.abs(s[lo:hi + 1] - centre)))
+    peak = _peak(s, delta if delta is not None else temp, smooth)
     return PipeProfile(pipe.id, s, world, np.stack([u, v], axis=1), temp, delta, peak)
+
+
+def _peak(s: npt.NDArray[np.float64], vals: npt.NDArray[np.float32], smooth: int) -> int:
+    """Index of a profile's peak, -1 for an empty profile.
+
+    The peak is taken on a moving average of `smooth` samples, so one noisy pixel does not
+    move it; a valve body reads one temperature across its width, so the centre of the
+    contiguous half-maximum run around the maximum is taken, not its first sample.
+    """
+    if not len(vals):
+        return -1
+    w = max(1, int(smooth) | 1)
+    sm = np.convolve(vals, np.ones(w) / w, mode="same") if len(vals) >= w else vals
+    peak = int(np.argmax(sm))
+    floor = float(np.median(sm))
+    half = floor + 0.5 * (float(sm[peak]) - floor)
+    lo = hi = peak
+    while lo > 0 and sm[lo - 1] >= half and s[peak] - s[lo - 1] < 3.0:
+        lo -= 1
+    while hi < len(sm) - 1 and sm[hi + 1] >= half and s[hi + 1] - s[peak] < 3.0:
+        hi += 1
+    centre = 0.5 * (s[lo] + s[hi])
+    return lo + int(np.argmin(np.abs(s[lo:hi + 1] - centre)))
+
+
+def profile_against(current: PipeProfile, baseline: PipeProfile, max_gap_m: float = 0.15,
+                    smooth: int = 5) -> PipeProfile:
+    """dT along the pipe by arc length: `current` minus `baseline` read at the same s.
+
+    Unlike a pixel difference this does not need the robot back at the baseline's exact
+    pose: both profiles are placed on the pipe by their own camera poses, so a view a few
+    centimetres or degrees off compares the same stretch of pipe. Samples farther than
+    `max_gap_m` from any baseline sample are dropped (that stretch was not in the baseline's
+    view). The peak is found as `pipe_profile` finds it.
+    """
+    if current.pipe_id != baseline.pipe_id:
+        raise ValueError(f"profiles of different pipes: {current.pipe_id} and {baseline.pipe_id}")
+    if not (current.visible and baseline.visible):
+        return PipeProfile(current.pipe_id, current.s[:0], current.points[:0], current.uv[:0],
+                           current.temperature[:0], current.temperature[:0], -1)
+    order = np.argsort(baseline.s)
+    bs, bt = baseline.s[order], baseline.temperature[order]
+    near = np.abs(current.s[:, None] - bs[None, :]).min(axis=1) <= max_gap_m
+    s = current.s[near]
+    delta = (current.temperature[near] - np.interp(s, bs, bt)).astype(np.float32)
+    peak = _peak(s, delta, smooth)
+    return PipeProfile(current.pipe_id, s, current.points[near], current.uv[near], current.temperature[near],
+                       delta, peak)

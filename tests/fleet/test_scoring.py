@@ -17,13 +17,14 @@ def det(kind: str, box, confidence: float = 0.9, **extra) -> dict:
 
 def test_fire_hits_misses_fragments_and_ignored_small_fires() -> None:
     labels = [
-        {"instances": [inst("fire", (10, 10, 49, 49))]},                  # found, as two fragments
+        {"instances": [inst("fire", (10, 10, 49, 49), world=[5.0, 2.0, 0.5])]},  # found, as two fragments
         {"instances": [inst("fire", (100, 50, 139, 99))]},                # missed
         {"instances": []},                                                # a false alarm
         {"instances": [inst("fire", (0, 0, 3, 3), pixels=10)]},           # too small: ignored
     ]
     preds = [
-        {"detections": [det("fire", (10, 10, 30, 49)), det("fire", (31, 10, 49, 49), 0.8)], "latency_ms": 4.0},
+        {"detections": [det("fire", (10, 10, 30, 49), world=[5.3, 2.4, 0.6]), det("fire", (31, 10, 49, 49), 0.8)],
+         "latency_ms": 4.0},
         {"detections": [det("smoke", (100, 50, 139, 99))], "latency_ms": 4.0},
         {"detections": [det("fire", (60, 60, 70, 70), 0.4)], "latency_ms": 6.0},
         {"detections": [det("fire", (0, 0, 3, 3), 0.7)], "latency_ms": 4.0},
@@ -38,6 +39,7 @@ def test_fire_hits_misses_fragments_and_ignored_small_fires() -> None:
     assert list(thresholds) == [0.9, 0.8, 0.4]
     assert precision[-1] == pytest.approx(2 / 3) and recall[1] == pytest.approx(1.0)
     assert fire.summary()["latency_ms_median"] == 4.0
+    assert fire.localization_m == pytest.approx([0.5])  # the fragment with a position, 0.3 by 0.4 m off
 
 
 def test_intruders_are_scored_against_authorisation_not_against_person_boxes() -> None:

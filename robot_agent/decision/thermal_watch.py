@@ -1,0 +1,75 @@
+"""Pipe inspection at checkpoints: the paper's Scenario 2 as a rule-based decision (L4).
+
+At each checkpoint the robot looks with its thermal camera. The first look at a view stores
+it as that view's baseline (the baseline patrol, L3). Later looks profile every pipe in view
+along its axis and compare with the baseline's profile of the same stretch by arc length
+(`thermal.profile_against`), so the robot need not stand where it stood then. A peak
+dT > tau_warning (15 degC) is a hot spot: its trend (dT/dt, time to T_limit) is tracked per
+position, the nearest valve or pump is named as the root cause, and one alert goes out per
+hot spot (again only if it cooled below the threshold and came back).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+from robot_agent.decision.hazard_watch import HazardAlert
+from robot_agent.memory.baselines import BaselineStore, camera_yaw
+from robot_agent.perception.root_cause import root_cause
+from robot_agent.perception.thermal import TAU_WARNING_C, decode_frame, pipe_profile, profile_against
+from robot_agent.understanding.trend import HotSpotTracker
+from shared.facility import Facility
+from shared.messages import ThermalFrame
+
+CRITICAL_RISE_C = 60.0
+"""T_limit = the pipe's nominal temperature plus this (the paper's case peaks 60.8 degC over 65 degC)."""
+
+
+@dataclass
+class ThermalWatch:
+    facility: Facility
+    baselines: BaselineStore
+    tau_warning: float = TAU_WARNING_C
+    critical_rise_c: float = CRITICAL_RISE_C
+    hot_spots: HotSpotTracker = field(default_factory=HotSpotTracker)
+    _alerted: set[int] = field(default_factory=set)
+
+    def inspect(self, checkpoint_id: str, frame: ThermalFrame, now: float) -> list[HazardAlert]:
+        """Look at the pipes from a checkpoint; ThermalFrameError for a frame that cannot be used."""
+        img = decode_frame(frame)
+        if not self.baselines.has(checkpoint_id, camera_yaw(frame.camera_rotation)):
+            self.baselines.capture(checkpoint_id, frame)
+            return []
+        base = self.baselines.for_frame(checkpoint_id, frame)
+        # The baseline's image seen through this camera from the baseline's pose.
+        base_frame = replace(frame, stamp=base.stamp, camera_position=base.camera_position,
+                             camera_rotation=base.camera_rotation)
+        alerts = []
+        for pipe in self.facility.pipes:
+            now_profile = pipe_profile(frame, pipe, temp_c=img)
+            if not now_profile.visible:
+                continue
+            delta = profile_against(now_profile, pipe_profile(base_frame, pipe, temp_c=base.temp_c))
+            if not delta.visible:
+                continue
+            peak = delta.peak_position
+            spot = self.hot_spots.nearest(peak)
+            if delta.peak_value <= self.tau_warning:
+                if spot is not None:
+                    self._alerted.discard(spot.track_id)  # cooled down: a new rise is news again
+                continue
+            cause = root_cause(self.facility, peak, pipe.id)
+            temp = float(now_profile.temperature.max())
+            spot = self.hot_spots.update(now, peak, float(delta.peak_value), cause.equipment_id if cause else None)
+            if spot.track_id in self._alerted:
+                continue
+            self._alerted.add(spot.track_id)
+            to_critical = spot.trend.time_to_critical(self.critical_rise_c)
+            summary = (f"{pipe.id}: dT {delta.peak_value:.1f} degC over baseline (peak {temp:.1f} degC)"
+                       + (f" at {cause.kind} {cause.equipment_id}" if cause else "")
+                       + (f", critical in {to_critical / 60:.0f} min" if math.isfinite(to_critical) else ""))
+            severity = min(1.0, float(delta.peak_value) / self.critical_rise_c)
+            alerts.append(HazardAlert("thermal", peak, severity, 0, summary, f"hotspot-{spot.track_id}"))
+        return alerts
+

@@ -1,0 +1,117 @@
+"""The robot's L1 on one RGB-D frame: detect, measure severity, localise, re-identify.
+
+`Perception.rgbd(frame)` decodes the frame once and returns a `Sighting` per detection:
+fires and smoke with the paper's severity S = A_detection / A_frame x confidence (and the
+smoke's density), people with the personnel database's best match. Each sighting is placed
+in the facility frame from the depth of its own pixels (`localize_mask`), else of its box.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from robot_agent.memory.personnel import Match, PersonnelDatabase
+from robot_agent.perception.depth import decode_depth_mm
+from robot_agent.perception.detection import DETECTION_KINDS, Detection, severity
+from robot_agent.perception.fire_smoke import FireSmokeDetector
+from robot_agent.perception.localize import localize, localize_mask
+from robot_agent.perception.reid import ReidEncoder, crop
+from shared.messages import RgbdFrame
+
+MATCH_THRESHOLD = 0.7
+"""The paper's re-identification threshold on cosine similarity."""
+MIN_IDENTIFY_PX = 24
+"""A person shorter than this in the image (beyond ~8 m at 160 x 120) is too few pixels to
+re-identify: seen, tracked, but neither known nor unknown until the robot is nearer."""
+
+
+class FrameError(ValueError):
+    """An RGB-D frame whose images do not decode to the size its intrinsics give."""
+
+
+@dataclass(frozen=True)
+class Sighting:
+    """One detection, measured.
+
+    severity: S for fire and smoke, 0 for people; density: "light", "medium" or "dense" for
+    smoke, "" otherwise; world: facility-frame (x, y, z), None where the box had no depth;
+    match: for people near enough to identify, the best personnel match (person_id None:
+    unknown), else None.
+    """
+
+    detection: Detection
+    severity: float
+    density: str
+    world: tuple[float, float, float] | None
+    match: Match | None
+
+    @property
+    def kind(self) -> str:
+        return self.detection.kind
+
+    @property
+    def unknown_person(self) -> bool:
+        return self.match is not None and self.match.person_id is None
+
+
+def decode_rgb(frame: RgbdFrame) -> npt.NDArray[np.uint8]:
+    """The frame's colour image as (H, W, 3) uint8 RGB; FrameError if it does not decode to size."""
+    buf = np.frombuffer(frame.rgb_jpeg, dtype=np.uint8)
+    bgr = cv2.imdecode(buf, cv2.IMREAD_COLOR) if buf.size else None
+    k = frame.intrinsics
+    if bgr is None or bgr.shape != (k.height, k.width, 3):
+        raise FrameError(f"colour image of {frame.robot_id} is not a {k.width}x{k.height} JPEG")
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+class Perception:
+    """Detector, re-id encoder and personnel database, run together on each frame."""
+
+    def __init__(self, detector: FireSmokeDetector, encoder: ReidEncoder | None = None,
+                 personnel: PersonnelDatabase | None = None, match_threshold: float = MATCH_THRESHOLD) -> None:
+        if not 0.0 < match_threshold <= 1.0:
+            raise ValueError(f"match threshold {match_threshold} outside (0, 1]")
+        self.detector = detector
+        self.encoder = encoder
+        self.personnel = personnel
+        self.match_threshold = match_threshold
+
+    def rgbd(self, frame: RgbdFrame) -> list[Sighting]:
+        """Every detection in the frame, measured; FrameError for images that do not decode."""
+        rgb = decode_rgb(frame)
+        try:
+            depth = decode_depth_mm(frame)
+        except ValueError as exc:
+            raise FrameError(str(exc)) from None
+        probs = self.detector.probabilities(rgb)
+        detections = self.detector.detections(probs)
+        people = [d for d in detections if d.kind == "person" and d.box[3] - d.box[1] + 1 >= MIN_IDENTIFY_PX]
+        matches = self._identify(rgb, people)
+        k = frame.intrinsics
+        out = []
+        for d in detections:
+            density = self.detector.smoke_density(d, probs) if d.kind == "smoke" else ""
+            out.append(Sighting(d, 0.0 if d.kind == "person" else severity(d, k.width, k.height), density,
+                                self._place(frame, d, probs, depth), matches.get(id(d))))
+        return out
+
+    def _place(self, frame: RgbdFrame, d: Detection, probs: npt.NDArray[np.float32],
+               depth: npt.NDArray[np.uint16]) -> tuple[float, float, float] | None:
+        """From the detection's own pixels where they have depth, else from its box."""
+        u0, v0, u1, v1 = d.box
+        mask = np.zeros(depth.shape, dtype=bool)
+        channel = DETECTION_KINDS.index(d.kind)
+        mask[v0:v1 + 1, u0:u1 + 1] = probs[channel, v0:v1 + 1, u0:u1 + 1] > self.detector.config.thresholds[d.kind]
+        return localize_mask(frame, mask, depth) or localize(frame, d.box, depth)
+
+    def _identify(self, rgb: npt.NDArray[np.uint8], people: list[Detection]) -> dict[int, Match]:
+        if not people or self.encoder is None:
+            return {}
+        embeddings = self.encoder.embed([crop(rgb, d.box) for d in people])
+        if self.personnel is None:
+            return {id(d): Match(None, 0.0, None) for d in people}
+        return {id(d): self.personnel.match(e, self.match_threshold) for d, e in zip(people, embeddings)}

@@ -1,0 +1,66 @@
+"""HazardWatch: confirmed tracks become alerts once, intruders by the access rule."""
+
+from __future__ import annotations
+
+import pytest
+
+from robot_agent.decision.hazard_watch import HazardWatch
+from robot_agent.memory.personnel import Match
+from robot_agent.perception.detection import Detection
+from robot_agent.perception.pipeline import Sighting
+from shared.facility import load_facility
+
+
+@pytest.fixture(scope="module")
+def facility():
+    return load_facility("default")
+
+
+def fire(x: float, y: float, s: float = 0.05) -> Sighting:
+    return Sighting(Detection("fire", (60, 40, 90, 80), 0.9, 900), s, "", (x, y, 0.8), None)
+
+
+def person(x: float, y: float, match: Match) -> Sighting:
+    return Sighting(Detection("person", (70, 20, 85, 100), 0.9, 1000), 0.0, "", (x, y, 0.9), match)
+
+
+UNKNOWN = Match(None, 0.31, None)
+QA = Match("emp_007", 0.92, "quality_engineer", True)
+
+
+def run(watch: HazardWatch, frames: list[list[Sighting]], t0: float = 0.0, dt: float = 0.2) -> list:
+    alerts = []
+    for i, f in enumerate(frames):
+        alerts += watch.observe(t0 + i * dt, f)
+    return alerts
+
+
+def test_a_fire_is_alerted_once_after_confirmation_and_a_single_frame_alerts_nothing(facility) -> None:
+    watch = HazardWatch(facility, "g1_0")
+    assert run(watch, [[fire(10.0, 5.0)], [], [], [], [], []]) == []
+    alerts = run(watch, [[fire(20.0, 5.0)]] * 10, t0=10.0)
+    assert [a.hazard for a in alerts] == ["fire"]
+    assert alerts[0].position[:2] == pytest.approx((20.0, 5.0), abs=0.05)
+    assert alerts[0].severity == pytest.approx(0.05)
+    # The next round passes the same fire: a new track, no new alert.
+    assert run(watch, [[]] * 20 + [[fire(20.2, 5.1)]] * 10, t0=20.0) == []
+
+
+def test_unknown_person_in_a_restricted_zone_is_an_intruder_and_a_known_one_is_not(facility) -> None:
+    watch = HazardWatch(facility, "g1_0")
+    noon = 12 * 3600.0
+    assert run(watch, [[person(36.0, 36.0, QA)]] * 6, t0=noon) == []           # quality lab, allowed role, hours
+    night = HazardWatch(facility, "g1_0")
+    alerts = run(night, [[person(36.0, 36.0, QA)]] * 6, t0=23 * 3600.0)        # outside 7-19 h
+    assert [a.hazard for a in alerts] == ["intruder"] and "only during" in alerts[0].summary
+    stranger = HazardWatch(facility, "g1_0")
+    alerts = run(stranger, [[person(36.0, 36.0, UNKNOWN)]] * 6, t0=noon)
+    assert [a.hazard for a in alerts] == ["intruder"] and "quality_lab" in alerts[0].summary
+    open_floor = HazardWatch(facility, "g1_0")
+    assert run(open_floor, [[person(10.0, 10.0, UNKNOWN)]] * 6, t0=noon) == []
+
+
+def test_utc_offset_moves_the_access_hours(facility) -> None:
+    watch = HazardWatch(facility, "g1_0", utc_offset_h=-6.0)
+    assert watch.hour(12 * 3600.0) == pytest.approx(6.0)
+    assert run(watch, [[person(36.0, 36.0, QA)]] * 6, t0=12 * 3600.0)  # 06:00 local: before 7 h

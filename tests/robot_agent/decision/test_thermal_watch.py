@@ -1,0 +1,62 @@
+"""ThermalWatch on simulator thermal views: baseline patrol, then the stuck valve as root cause."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from robot_agent.decision.thermal_watch import ThermalWatch
+from robot_agent.memory.baselines import BaselineStore
+from robot_agent.perception.thermal import ThermalFrameError
+from shared.datasets import Dataset
+from shared.facility import load_facility
+from shared.messages import CameraIntrinsics, ThermalFrame
+
+
+@pytest.fixture(scope="module")
+def views(tmp_path_factory) -> Dataset:
+    out = tmp_path_factory.mktemp("thermal") / "set"
+    subprocess.run([sys.executable, "-m", "fleet.dataset", "thermal", "--seeds", "5", "--samples", "12",
+                    "--out", str(out), "--quiet"], check=True)
+    return Dataset(out, "thermal")
+
+
+def frame(label: dict, temp_c: np.ndarray, stamp: float) -> ThermalFrame:
+    ck = np.round((temp_c.astype(np.float64) + 273.15) * 100.0).clip(0, 65535).astype("<u2")
+    return ThermalFrame(robot_id="g1_0", stamp=stamp, intrinsics=CameraIntrinsics(**label["intrinsics"]),
+                        camera_position=tuple(label["camera_position"]),
+                        camera_rotation=tuple(label["camera_rotation"]), centikelvin=ck.tobytes())
+
+
+def test_first_look_is_the_baseline_and_a_hot_valve_is_the_root_cause(views: Dataset, tmp_path) -> None:
+    facility = load_facility("default")
+    hot = [i for i, lab in enumerate(views.labels) if lab["anomaly"] and lab["true_delta_c"] > 30]
+    calm = [i for i, lab in enumerate(views.labels) if lab["case"] == "none"]
+    assert hot and calm, "the seed's views must hold both cases"
+    for i in hot + calm:
+        lab = views.labels[i]
+        watch = ThermalWatch(facility, BaselineStore(tmp_path / f"b{i}"))
+        assert watch.inspect(lab["checkpoint"], frame(lab, views.arrays["baseline"][i], 10.0), 10.0) == []
+        alerts = watch.inspect(lab["checkpoint"], frame(lab, views.arrays["current"][i], 20.0), 20.0)
+        if i in calm:
+            assert alerts == [], lab
+            continue
+        assert [a.hazard for a in alerts] == ["thermal"], lab
+        a = alerts[0]
+        assert lab["valve_id"] in a.summary
+        assert np.hypot(a.position[0] - lab["world"][0], a.position[1] - lab["world"][1]) < 1.0
+        # The same hot spot seen again is not alerted twice.
+        assert watch.inspect(lab["checkpoint"], frame(lab, views.arrays["current"][i], 21.0), 21.0) == []
+
+
+def test_a_dead_frame_reading_absolute_zero_is_refused(views: Dataset, tmp_path) -> None:
+    lab = views.labels[0]
+    bad = ThermalFrame(robot_id="g1_0", stamp=1.0, intrinsics=CameraIntrinsics(**lab["intrinsics"]),
+                       camera_position=tuple(lab["camera_position"]), camera_rotation=tuple(lab["camera_rotation"]),
+                       centikelvin=bytes(2 * 160 * 120))
+    watch = ThermalWatch(load_facility("default"), BaselineStore(tmp_path / "b"))
+    with pytest.raises(ThermalFrameError):
+        watch.inspect(lab["checkpoint"], bad, 1.0)

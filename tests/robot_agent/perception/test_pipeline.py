@@ -1,0 +1,93 @@
+"""The whole L1 on rendered frames: fires found and placed within 0.5 m, workers known, intruders not."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from robot_agent.memory.personnel import PersonnelDatabase, enroll_dataset
+from robot_agent.perception.fire_smoke import FireSmokeDetector
+from robot_agent.perception.pipeline import FrameError, Perception
+from robot_agent.perception.reid import ReidEncoder
+from robot_agent.perception.score import rgbd_frame
+from shared.datasets import Dataset, box_iou
+from tests.support.procs import REPO
+from tests.support.reid_data import ENROL, render_reid
+
+
+@pytest.fixture(scope="module")
+def frames(tmp_path_factory) -> Dataset:
+    out = tmp_path_factory.mktemp("det") / "set"
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    subprocess.run([sys.executable, "-m", "fleet.dataset", "detection", "--seeds", "950-951", "--samples", "40",
+                    "--out", str(out), "--quiet"], check=True, cwd=REPO, env=env, timeout=300)
+    return Dataset(out, "detection")
+
+
+@pytest.fixture(scope="module")
+def perception(tmp_path_factory):
+    enrol = render_reid(tmp_path_factory.getbasetemp(), ENROL)
+    encoder = ReidEncoder()
+    db = PersonnelDatabase(tmp_path_factory.mktemp("db") / "personnel.db", encoder)
+    enroll_dataset(db, Dataset(enrol, "reid"))
+    yield Perception(FireSmokeDetector(), encoder, db)
+    db.close()
+
+
+def sightings_of(perception: Perception, frames: Dataset, i: int):
+    return perception.rgbd(rgbd_frame(frames.labels[i], frames.arrays["rgb"][i], frames.arrays["depth"][i]))
+
+
+def matched(sightings, instance: dict):
+    hits = [s for s in sightings if s.kind == instance["kind"] and box_iou(s.detection.box, tuple(instance["box"])) > 0.3]
+    return max(hits, key=lambda s: s.detection.confidence, default=None)
+
+
+def test_visible_fires_are_detected_and_localised_within_half_a_metre(perception, frames) -> None:
+    errors = []
+    for i, label in enumerate(frames.labels):
+        fires = [f for f in label["instances"] if f["kind"] == "fire" and f["pixels"] >= 150]
+        if not fires:
+            continue
+        sightings = sightings_of(perception, frames, i)
+        for f in fires:
+            s = matched(sightings, f)
+            assert s is not None, f"sample {i}: fire {f['box']} not detected"
+            assert s.severity > 0
+            if s.world is not None:
+                errors.append(np.hypot(s.world[0] - f["world"][0], s.world[1] - f["world"][1]))
+    assert len(errors) >= 3, "the seeds must show a few large fires"
+    assert np.median(errors) < 0.5, errors
+
+
+def test_workers_are_recognised_and_intruders_are_not(perception, frames) -> None:
+    seen = {"worker": 0, "intruder": 0}
+    for i, label in enumerate(frames.labels):
+        people = [p for p in label["instances"] if p["kind"] == "person" and p["pixels"] >= 400]
+        if not people:
+            continue
+        sightings = sightings_of(perception, frames, i)
+        for p in people:
+            s = matched(sightings, p)
+            if s is None:
+                continue
+            if p["authorized"]:
+                seen["worker"] += 1
+                assert s.match.person_id == p["identity"], (i, p["identity"], s.match)
+            else:
+                seen["intruder"] += 1
+                assert s.unknown_person, (i, s.match)
+    assert seen["worker"] and seen["intruder"], seen
+
+
+def test_frames_that_do_not_decode_are_refused(perception, frames) -> None:
+    good = rgbd_frame(frames.labels[0], frames.arrays["rgb"][0], frames.arrays["depth"][0])
+    from dataclasses import replace
+    with pytest.raises(FrameError, match="JPEG"):
+        perception.rgbd(replace(good, rgb_jpeg=b"not a jpeg"))
+    with pytest.raises(FrameError, match="16-bit PNG"):
+        perception.rgbd(replace(good, depth_png=b""))
