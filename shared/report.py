@@ -15,7 +15,7 @@ import zenoh
 
 from shared.codec import WireError, decode
 from shared.keys import Keys
-from shared.messages import CheckpointVisit, ClockTick, SimStatus
+from shared.messages import Alert, CheckpointVisit, ClockTick, SimStatus
 
 REPORT_SCHEMA = "safeguard.report/1"
 
@@ -39,6 +39,8 @@ class RunRecorder:
         self.counts: Counter[str] = Counter()
         self.bad_messages = 0
         self.visits: list[CheckpointVisit] = []
+        self.alerts: dict[str, Alert] = {}
+        """By alert id: a robot re-sends an alert until it is receipted."""
         self.status: SimStatus | None = None
         self.first_stamp: float | None = None
         self.finished = threading.Event()
@@ -51,7 +53,7 @@ class RunRecorder:
             if self.finished.is_set():
                 return  # the run is over: later traffic is shutdown noise
             self.counts[kind] += 1
-        if kind not in ("robot.checkpoint", "sim.status", "sim.clock"):
+        if kind not in ("robot.checkpoint", "sim.status", "sim.clock", "alert"):
             return
         try:
             msg = decode(sample.payload.to_bytes())
@@ -62,6 +64,8 @@ class RunRecorder:
         with self._lock:
             if isinstance(msg, CheckpointVisit):
                 self.visits.append(msg)
+            elif isinstance(msg, Alert):
+                self.alerts.setdefault(msg.alert_id, msg)
             elif isinstance(msg, ClockTick) and self.first_stamp is None:
                 self.first_stamp = msg.stamp
             elif isinstance(msg, SimStatus):
@@ -99,6 +103,10 @@ class RunRecorder:
                 "robots": robots,
                 "checkpoints": dict(sorted(by_checkpoint.items())),
                 "collisions": sum(r["collisions"] for r in robots),
+                "alerts": [{"id": a.alert_id, "robot": a.robot_id, "hazard": a.hazard, "time": round(a.stamp - t0, 3),
+                            "severity": round(a.severity, 4), "stage": a.stage,
+                            "position": [round(a.position[0], 2), round(a.position[1], 2)]}
+                           for a in sorted(self.alerts.values(), key=lambda a: (a.stamp, a.alert_id))],
                 "incidents": [],
                 "messages": dict(sorted(self.counts.items())),
                 "bad_messages": self.bad_messages,

@@ -116,3 +116,23 @@ def test_bad_flags_are_refused_with_a_clear_error() -> None:
         done = subprocess.run([sys.executable, "simulate_fleet.py", *args], cwd=REPO,
                               capture_output=True, text=True, timeout=60)
         assert done.returncode == 2 and message in done.stderr, (args, done.stderr)
+
+
+@pytest.mark.slow
+def test_a_fire_in_the_plant_is_alerted_where_it_burns(tmp_path: Path) -> None:
+    from fleet.scenarios import make_scenario
+    from shared.facility import load_facility
+
+    facility = load_facility("default")
+    fire = make_scenario("fire", facility, 1).fires[0]
+    seat = next(e.center for e in facility.equipment if e.id == fire.place)
+    report = tmp_path / "fire.json"
+    proc, _ = _launch("--headless", "--robots", "2", "--scenario", "fire", "--duration", "120", "--sync",
+                      "--seed", "1", "--report", str(report))
+    out, _ = proc.communicate(timeout=900)
+    assert proc.returncode == 0, out
+    alerts = json.loads(report.read_text())["alerts"]
+    near = [a for a in alerts if a["hazard"] in ("fire", "smoke")
+            and ((a["position"][0] - seat[0]) ** 2 + (a["position"][1] - seat[1]) ** 2) ** 0.5 < 3.0]
+    assert near, f"no fire or smoke alert within 3 m of {fire.place} at {seat}: {alerts}"
+    assert near[0]["time"] > fire.at and near[0]["severity"] > 0
