@@ -29,6 +29,7 @@ import math
 import shlex
 import sys
 from collections.abc import Iterator, Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -339,9 +340,12 @@ MIN_CROP_PIXELS = 60
 
 def render_reid(seeds: Sequence[int], samples: int, out: str | os.PathLike, width: int = 160,
                 height: int = 120, roster: bool = False, views: int = VIEWS, intruders: int = 0,
-                command: str | None = None, progress: bool = True) -> Path:
+                command: str | None = None, progress: bool = True, workwear: bool = False) -> Path:
     """Render a re-identification data set: per seed, random identities (`views` views each)
     or, with `roster`, the ROSTER workers; `intruders` intruder identities per seed besides.
+    With `workwear` the random identities come in hard-negative pairs (`workwear_pair`): a
+    worker-like person (helmet, hi-vis vest) and a twin in the same clothes whose helmet or
+    vest differs or is missing, so a re-id net learns that the PPE tells people apart.
     With `roster`, samples 0 means every identity `views` times per seed (an enrolment set)."""
     if samples == 0 and roster:
         samples = len(seeds) * (len(ROSTER) + intruders) * views
@@ -351,9 +355,9 @@ def render_reid(seeds: Sequence[int], samples: int, out: str | os.PathLike, widt
     identities = 0
     with DatasetWriter(out, "reid", command or _command("reid", seeds, samples, out), seeds,
                        width=width, height=height, roster=roster, views=views,
-                       intruders=intruders) as writer, _progress(samples, "reid", progress) as bar:
+                       intruders=intruders, workwear=workwear) as writer, _progress(samples, "reid", progress) as bar:
         for seed, n, scene in _scenes(seeds, counts, robots=1, width=width, height=height, thermal=False):
-            specs = _reid_identities(scene.rng, seed, n, roster, views, intruders)
+            specs = _reid_identities(scene.rng, seed, n, roster, views, intruders, workwear)
             identities += len(specs)
             for spec, k in zip(specs, split_samples(n, specs)):
                 for view in range(k):
@@ -366,12 +370,17 @@ def render_reid(seeds: Sequence[int], samples: int, out: str | os.PathLike, widt
 
 
 def _reid_identities(rng: np.random.Generator, seed: int, n: int, roster: bool, views: int,
-                     intruders: int) -> list[PersonSpec]:
+                     intruders: int, workwear: bool = False) -> list[PersonSpec]:
     if roster:
         specs = list(ROSTER)
     else:
-        specs = [PersonSpec(f"rid_{seed}_{k}", f"random {k}", None, random_appearance(rng), authorized=False)
-                 for k in range(max(1, math.ceil((n - intruders * views) / views)))]
+        count = max(1, math.ceil((n - intruders * views) / views))
+        if workwear:
+            looks = [a for _ in range((count + 1) // 2) for a in workwear_pair(rng)][:count]
+        else:
+            looks = [random_appearance(rng) for _ in range(count)]
+        specs = [PersonSpec(f"rid_{seed}_{k}", f"random {k}", None, look, authorized=False)
+                 for k, look in enumerate(looks)]
     specs += [PersonSpec(f"intruder_{seed}_{k}", "unknown", None, intruder_appearance(rng), authorized=False)
               for k in range(intruders)]
     return specs[:n]
@@ -389,6 +398,35 @@ def random_appearance(rng: np.random.Generator) -> Appearance:
                       helmet=colour() if rng.random() < 0.4 else None,
                       vest=colour() if rng.random() < 0.35 else None,
                       height=float(rng.uniform(1.6, 1.95)))
+
+
+_HELMETS = ((0.95, 0.95, 0.95), (0.95, 0.8, 0.1), (0.1, 0.3, 0.8), (0.8, 0.1, 0.1), (0.1, 0.6, 0.2))
+_HI_VIS = ((0.85, 0.95, 0.1), (1.0, 0.45, 0.05))
+
+
+def workwear_pair(rng: np.random.Generator) -> tuple[Appearance, Appearance]:
+    """Two different people in the same clothes, skin and height: one in work wear (a helmet
+    and a hi-vis vest in the plant's colours) and a twin who differs only in the PPE: no helmet
+    and no vest (street clothes, half the time), another helmet colour, or another vest (or
+    none). Clothes are dark half the time, like the intruders'."""
+    def colour(lo: float, hi: float) -> tuple[float, float, float]:
+        return tuple(float(v) for v in rng.uniform(lo, hi, 3))  # type: ignore[return-value]
+
+    dark = rng.random() < 0.5
+    helmet = int(rng.integers(len(_HELMETS)))
+    vest = int(rng.integers(len(_HI_VIS)))
+    worker = Appearance(shirt=colour(0.05, 0.35) if dark else colour(0.0, 1.0),
+                        trousers=colour(0.05, 0.35) if dark else colour(0.05, 0.8),
+                        skin=_SKIN[int(rng.integers(len(_SKIN)))], helmet=_HELMETS[helmet],
+                        vest=_HI_VIS[vest], height=float(rng.uniform(1.6, 1.95)))
+    r = rng.random()
+    if r < 0.5:
+        twin = replace(worker, helmet=None, vest=None)
+    elif r < 0.75:
+        twin = replace(worker, helmet=_HELMETS[(helmet + int(rng.integers(1, len(_HELMETS)))) % len(_HELMETS)])
+    else:
+        twin = replace(worker, vest=_HI_VIS[1 - vest] if rng.random() < 0.5 else None)
+    return worker, twin
 
 
 def _reid_view(scene: Scene, spec: PersonSpec, tries: int = 60) -> tuple[npt.NDArray[np.uint8], dict[str, Any]]:
@@ -558,6 +596,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--roster", action="store_true", help="reid: render only the ROSTER workers")
     p.add_argument("--views", type=int, default=VIEWS, metavar="K", help="reid: views per random identity")
     p.add_argument("--intruders", type=int, default=0, metavar="K", help="reid: intruder identities per seed")
+    p.add_argument("--workwear", action="store_true",
+                   help="reid: random identities in hard-negative pairs that differ only in helmet / vest")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
@@ -576,8 +616,10 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         p.error(f"--width/--height must be 16..1920 x 16..1200, got {a.width}x{a.height}")
     if a.kind == "thermal" and (a.width, a.height) != (160, 120):
         p.error("--width/--height do not apply to thermal (the Lepton is 160x120)")
-    if a.kind != "reid" and (a.roster or a.intruders or a.views != VIEWS):
-        p.error("--roster, --views and --intruders apply to reid only")
+    if a.kind != "reid" and (a.roster or a.intruders or a.workwear or a.views != VIEWS):
+        p.error("--roster, --views, --intruders and --workwear apply to reid only")
+    if a.roster and a.workwear:
+        p.error("--workwear applies to random identities, not --roster")
     if a.views < 1:
         p.error(f"--views must be >= 1, got {a.views}")
     if a.intruders < 0:
@@ -596,7 +638,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         render_detection(a.seed_list, a.samples, a.out, a.width, a.height, **common)
     elif a.kind == "reid":
         render_reid(a.seed_list, a.samples, a.out, a.width, a.height, roster=a.roster, views=a.views,
-                    intruders=a.intruders, **common)
+                    intruders=a.intruders, workwear=a.workwear, **common)
     else:
         render_thermal(a.seed_list, a.samples, a.out, **common)
     return 0

@@ -55,22 +55,34 @@ def _block(cin: int, cout: int) -> nn.Sequential:
         nn.MaxPool2d(2))
 
 
-class ReidNet(nn.Module):
-    """(N, 3, 128, 64) RGB in 0..1 -> (N, 512) embedding (BN-neck output, not yet unit-norm)."""
+POOLS = ("avg", "avgmax")
 
-    def __init__(self, widths: tuple[int, ...] = (24, 48, 96, 160)) -> None:
+
+class ReidNet(nn.Module):
+    """(N, 3, 128, 64) RGB in 0..1 -> (N, 512) embedding (BN-neck output, not yet unit-norm).
+    `pool` "avg": global average pooling of the last feature map; "avgmax": its average and
+    its maximum concatenated (a small, strong cue such as a helmet or a hi-vis vest is not
+    averaged away)."""
+
+    def __init__(self, widths: tuple[int, ...] = (24, 48, 96, 160), pool: str = "avg") -> None:
         super().__init__()
+        if pool not in POOLS:
+            raise ValueError(f"pool {pool!r}: expected one of {POOLS}")
+        self.pool = pool
         self.register_buffer("mean", torch.tensor([0.5, 0.5, 0.5]).view(1, 3, 1, 1))
         self.register_buffer("std", torch.tensor([0.25, 0.25, 0.25]).view(1, 3, 1, 1))
         stem = nn.Sequential(nn.Conv2d(3, widths[0], 3, stride=2, padding=1, bias=False),
                              nn.BatchNorm2d(widths[0]), nn.ReLU(inplace=True))
         self.features = nn.Sequential(stem, *(_block(a, b) for a, b in zip(widths, widths[1:])))
-        self.fc = nn.Linear(widths[-1], EMBEDDING_DIM, bias=False)
+        self.fc = nn.Linear(widths[-1] * (2 if pool == "avgmax" else 1), EMBEDDING_DIM, bias=False)
         self.neck = nn.BatchNorm1d(EMBEDDING_DIM)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         x = self.features((x - self.mean) / self.std)
-        return self.neck(self.fc(x.mean(dim=(2, 3))))
+        pooled = x.mean(dim=(2, 3))
+        if self.pool == "avgmax":
+            pooled = torch.cat([pooled, x.amax(dim=(2, 3))], dim=1)
+        return self.neck(self.fc(pooled))
 
 
 class CosFace(nn.Module):
@@ -191,7 +203,7 @@ def load(dirs: list[Path]) -> tuple[npt.NDArray[np.uint8], list[str], list[Datas
 
 
 def train(data: list[Path], out: Path, epochs: int, seed: int, p: int = 16, k: int = 4,
-          lr: float = 2e-3) -> dict[str, Any]:
+          lr: float = 2e-3, pool: str = "avg", margin: float = 0.25) -> dict[str, Any]:
     """Train, export PATH.onnx and write PATH.json and PATH.png; returns the sidecar."""
     started = time.time()
     torch.manual_seed(seed)
@@ -214,8 +226,8 @@ def train(data: list[Path], out: Path, epochs: int, seed: int, p: int = 16, k: i
     if len(groups) < p:
         raise SystemExit(f"{data}: {len(groups)} training identities, need at least P={p}")
 
-    model = ReidNet()
-    head = CosFace(len(groups))
+    model = ReidNet(pool=pool)
+    head = CosFace(len(groups), margin=margin)
     params = list(model.parameters()) + list(head.parameters())
     opt = torch.optim.AdamW(params, lr=lr, weight_decay=5e-4)
     steps = epochs * (len(groups) // p)
@@ -251,7 +263,8 @@ def train(data: list[Path], out: Path, epochs: int, seed: int, p: int = 16, k: i
     onnx_val = reid_metrics(ReidEncoder(out).embed(crops[val_idx]), [identities[i] for i in val_idx])
     sidecar = {
         "command": "python -m robot_agent.perception.train_reid " + shlex.join(sys.argv[1:]),
-        "seed": seed, "epochs": epochs, "p": p, "k": k, "lr": lr, "threshold": THRESHOLD,
+        "seed": seed, "epochs": epochs, "p": p, "k": k, "lr": lr, "pool": pool, "margin": margin,
+        "threshold": THRESHOLD,
         "data": {"sets": [{"path": str(ds.root), "command": ds.manifest.get("command"),
                            "seeds": ds.manifest.get("seeds"), "samples": len(ds)} for ds in sets],
                  "train_identities": len(train_ids), "val_identities": len(val_ids)},
@@ -300,6 +313,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--evaluate", type=Path, metavar="ONNX", help="only score these weights on --data")
     ap.add_argument("--epochs", type=int, default=30)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--pool", choices=POOLS, default="avg", help="global pooling of the last feature map")
+    ap.add_argument("--margin", type=float, default=0.25, help="CosFace cosine margin m")
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
     if args.evaluate is not None:
@@ -314,7 +329,9 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--out PATH.onnx is required to train")
     if args.epochs < 1:
         ap.error("--epochs must be >= 1")
-    sidecar = train(args.data, args.out, args.epochs, args.seed)
+    if not 0.0 <= args.margin < 1.0:
+        ap.error("--margin must be in [0, 1)")
+    sidecar = train(args.data, args.out, args.epochs, args.seed, pool=args.pool, margin=args.margin)
     print(json.dumps(sidecar["metrics"], indent=1))
     return 0
 

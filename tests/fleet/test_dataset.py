@@ -18,6 +18,7 @@ from fleet.dataset import (
     render_reid,
     render_thermal,
     split_samples,
+    workwear_pair,
 )
 from fleet.locomotion import make_locomotion
 from fleet.world import build_world
@@ -80,6 +81,20 @@ def test_reid_crops_cover_identities_and_roster(tmp_path: Path) -> None:
     roster = Dataset(tmp_path / "roster")
     assert {label["identity"] for label in roster.labels} == {f"emp_{k:03d}" for k in range(1, 9)}
     assert len(roster) == 8 and all(label["authorized"] and label["role"] for label in roster.labels)
+
+
+def test_workwear_pairs_differ_only_in_ppe() -> None:
+    rng = np.random.default_rng(3)
+    kinds = set()
+    for _ in range(200):
+        worker, twin = workwear_pair(rng)
+        assert worker.helmet is not None and worker.vest is not None
+        assert (twin.shirt, twin.trousers, twin.skin, twin.height) == (worker.shirt, worker.trousers,
+                                                                      worker.skin, worker.height)
+        assert (twin.helmet, twin.vest) != (worker.helmet, worker.vest)
+        kinds.add("street" if twin.helmet is None and twin.vest is None else
+                  "helmet" if twin.helmet != worker.helmet else "vest")
+    assert kinds == {"street", "helmet", "vest"}
 
 
 def test_thermal_pairs_label_the_hot_spot(tmp_path: Path) -> None:

@@ -75,3 +75,16 @@ def test_a_worker_is_nearest_to_their_own_enrolment_photos(encoder, roster):
     nearest = enrol_ids[np.argmax(cosine(q[workers], e), axis=1)]
     truth = np.array([query.labels[i]["identity"] for i in workers])
     assert np.mean(nearest == truth) >= 0.8
+
+
+@pytest.mark.parametrize("pool", ["avg", "avgmax"])
+def test_reid_net_pools_to_512d(pool):
+    import torch
+
+    from robot_agent.perception.train_reid import ReidNet
+
+    net = ReidNet(pool=pool).eval()
+    with torch.no_grad():
+        assert net(torch.rand(2, 3, 128, 64)).shape == (2, EMBEDDING_DIM)
+    with pytest.raises(ValueError, match="pool"):
+        ReidNet(pool="median")
