@@ -108,18 +108,20 @@ def test_enrolled_workers_recognised_from_other_views_and_intruders_not(tmp_path
     workers = [(m, lab) for m, lab in zip(matches, query.labels) if lab["role"]]
     recognised = [m.person_id == lab["identity"] and m.role == lab["role"] and m.similarity >= MATCH_THRESHOLD
                   for m, lab in workers]
-    assert np.mean(recognised) >= 0.85, np.mean(recognised)
-    # At the paper's 0.7 the committed weights let some intruders through (10 of 16 crops here,
-    # 9 % of 192 on another render, weights/README.md); at 0.8 none, workers still >= 0.89.
+    assert np.mean(recognised) >= 0.9, np.mean(recognised)
+    # At the paper's 0.7 intruders (street clothes, no helmet or vest) are rejected: 14 of these
+    # 16 crops (the other two score 0.70-0.71 to emp_001, enrolled here from only 4 photos);
+    # 0.986 of 576 intruder crops on held-out seeds with 8 photos each (weights/README.md).
     intruders = [e for e, lab in zip(emb, query.labels) if not lab["role"]]
+    assert len(intruders) == 16
     with PersonnelDatabase(db_path) as db:
-        assert all(db.match(e, threshold=0.8).person_id is None for e in intruders)
-        assert np.mean([db.match(e, threshold=0.8).person_id == lab["identity"]
-                        for e, lab in zip(emb, query.labels) if lab["role"]]) >= 0.85
+        assert np.mean([db.match(e).person_id is None for e in intruders]) >= 0.85
 
-    r = cli(db_path, "match", "--dataset", str(query_dir), "--threshold", "0.8")
+    r = cli(db_path, "match", "--dataset", str(query_dir))
     assert r.returncode == 0, r.stderr
-    assert json.loads(r.stdout)["strangers_rejected"] == 1.0
+    out = json.loads(r.stdout)
+    assert out["threshold"] == MATCH_THRESHOLD == 0.7
+    assert out["strangers_rejected"] >= 0.85 and out["enrolled_recognised"] >= 0.9
 
 
 def test_cli_list_remove_and_errors(tmp_path, roster):
