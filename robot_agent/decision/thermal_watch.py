@@ -14,6 +14,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
+import numpy as np
+import numpy.typing as npt
+
 from robot_agent.decision.hazard_watch import HazardAlert
 from robot_agent.memory.baselines import BaselineStore, camera_yaw
 from robot_agent.perception.root_cause import root_cause
@@ -33,7 +36,8 @@ class ThermalWatch:
     tau_warning: float = TAU_WARNING_C
     critical_rise_c: float = CRITICAL_RISE_C
     hot_spots: HotSpotTracker = field(default_factory=HotSpotTracker)
-    _alerted: set[int] = field(default_factory=set)
+    _alerted: dict[int, str] = field(default_factory=dict)
+    """Hot-spot track id -> the pipe it was alerted on."""
 
     def inspect(self, checkpoint_id: str, frame: ThermalFrame, now: float) -> list[HazardAlert]:
         """Look at the pipes from a checkpoint; ThermalFrameError for a frame that cannot be used."""
@@ -54,17 +58,15 @@ class ThermalWatch:
             if not delta.visible:
                 continue
             peak = delta.peak_position
-            spot = self.hot_spots.nearest(peak)
             if delta.peak_value <= self.tau_warning:
-                if spot is not None:
-                    self._alerted.discard(spot.track_id)  # cooled down: a new rise is news again
+                self._cooled(pipe.id, delta.points)
                 continue
             cause = root_cause(self.facility, peak, pipe.id)
             temp = float(now_profile.temperature.max())
             spot = self.hot_spots.update(now, peak, float(delta.peak_value), cause.equipment_id if cause else None)
             if spot.track_id in self._alerted:
                 continue
-            self._alerted.add(spot.track_id)
+            self._alerted[spot.track_id] = pipe.id
             to_critical = spot.trend.time_to_critical(self.critical_rise_c)
             summary = (f"{pipe.id}: dT {delta.peak_value:.1f} degC over baseline (peak {temp:.1f} degC)"
                        + (f" at {cause.kind} {cause.equipment_id}" if cause else "")
@@ -72,4 +74,12 @@ class ThermalWatch:
             severity = min(1.0, float(delta.peak_value) / self.critical_rise_c)
             alerts.append(HazardAlert("thermal", peak, severity, 0, summary, f"hotspot-{spot.track_id}"))
         return alerts
+
+    def _cooled(self, pipe_id: str, points: npt.NDArray[np.float64]) -> None:
+        """Alerted hot spots of this pipe in view and below the threshold: a new rise is news again."""
+        for track_id, on_pipe in list(self._alerted.items()):
+            spot = self.hot_spots.tracks.get(track_id)
+            if on_pipe == pipe_id and spot is not None and \
+                    np.linalg.norm(points - np.asarray(spot.position), axis=1).min() <= self.hot_spots.gate_m:
+                del self._alerted[track_id]
 

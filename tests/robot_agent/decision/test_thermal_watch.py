@@ -48,8 +48,11 @@ def test_first_look_is_the_baseline_and_a_hot_valve_is_the_root_cause(views: Dat
         a = alerts[0]
         assert lab["valve_id"] in a.summary
         assert np.hypot(a.position[0] - lab["world"][0], a.position[1] - lab["world"][1]) < 1.0
-        # The same hot spot seen again is not alerted twice.
+        # The same hot spot seen again is not alerted twice; once it cooled down, it is news again.
         assert watch.inspect(lab["checkpoint"], frame(lab, views.arrays["current"][i], 21.0), 21.0) == []
+        assert watch.inspect(lab["checkpoint"], frame(lab, views.arrays["baseline"][i], 22.0), 22.0) == []
+        again = watch.inspect(lab["checkpoint"], frame(lab, views.arrays["current"][i], 23.0), 23.0)
+        assert [x.hazard for x in again] == ["thermal"]
 
 
 def test_a_dead_frame_reading_absolute_zero_is_refused(views: Dataset, tmp_path) -> None:
