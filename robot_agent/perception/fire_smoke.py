@@ -40,21 +40,34 @@ class DetectorConfig:
         under 20 px: too few to tell a far person from speckle).
     close_px: per class, a morphological closing of this kernel size (0 = none) joins the
         fragments of one object (wispy smoke) before the components are taken.
+    min_confidence: per class, drop components whose peak probability is below this (a
+        component that never gets confident is mostly a false smoke alarm).
+    top_strip_px: per class, drop components that touch the frame's top row and are at most
+        this many pixels tall (0 = keep all): the dark ceiling / black background above the
+        walls reads as thin smoke strips along the top edge.
+
+    Defaults were picked on seeds 900-909 (400 frames) with `fleet.scoring`; see weights/README.md.
     """
 
     thresholds: Mapping[str, float] = field(default_factory=lambda: {"fire": 0.5, "smoke": 0.5, "person": 0.5})
-    min_area_px: Mapping[str, int] = field(default_factory=lambda: {"fire": 20, "smoke": 20, "person": 20})
+    min_area_px: Mapping[str, int] = field(default_factory=lambda: {"fire": 20, "smoke": 20, "person": 30})
     close_px: Mapping[str, int] = field(default_factory=lambda: {"fire": 3, "smoke": 5, "person": 0})
+    min_confidence: Mapping[str, float] = field(default_factory=lambda: {"fire": 0.0, "smoke": 0.9, "person": 0.0})
+    top_strip_px: Mapping[str, int] = field(default_factory=lambda: {"fire": 0, "smoke": 8, "person": 0})
 
     def __post_init__(self) -> None:
         for name, table in (("thresholds", self.thresholds), ("min_area_px", self.min_area_px),
-                            ("close_px", self.close_px)):
+                            ("close_px", self.close_px), ("min_confidence", self.min_confidence),
+                            ("top_strip_px", self.top_strip_px)):
             if set(table) != set(CLASSES):
                 raise ValueError(f"{name} must give exactly {CLASSES}, got {sorted(table)}")
         for kind, t in self.thresholds.items():
             if not 0.0 < t < 1.0:
                 raise ValueError(f"threshold for {kind} is {t}, must lie strictly between 0 and 1")
-        for kind, n in (*self.min_area_px.items(), *self.close_px.items()):
+        for kind, c in self.min_confidence.items():
+            if not 0.0 <= c < 1.0:
+                raise ValueError(f"min_confidence for {kind} is {c}, must lie in [0, 1)")
+        for kind, n in (*self.min_area_px.items(), *self.close_px.items(), *self.top_strip_px.items()):
             if n < 0:
                 raise ValueError(f"{kind}: pixel counts must be >= 0, got {n}")
 
@@ -105,9 +118,11 @@ class FireSmokeDetector:
             n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
             for i in range(1, n):
                 x, y, w, h, area = (int(s) for s in stats[i])
-                if area < self.config.min_area_px[kind]:
+                if area < self.config.min_area_px[kind] or (y == 0 and h <= self.config.top_strip_px[kind]):
                     continue
                 conf = min(max(float(probs[c, y:y + h, x:x + w][labels[y:y + h, x:x + w] == i].max()), 0.0), 1.0)
+                if conf < self.config.min_confidence[kind]:
+                    continue
                 out.append(Detection(kind, (x, y, x + w - 1, y + h - 1), conf, area))
         return out
 

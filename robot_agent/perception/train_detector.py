@@ -1,7 +1,12 @@
 """Train the fire / smoke / person segmentation net on a rendered detection data set; export ONNX.
 
-    python -m robot_agent.perception.train_detector --data DIR [--val DIR] --out PATH.onnx \
-        --epochs E --seed S
+    python -m robot_agent.perception.train_detector --data DIR [DIR ...] [--val DIR] --out PATH.onnx \
+        --epochs E --seed S [--init OLD.onnx --hard-negatives K]
+
+With --init the net starts from an exported model (its batch norms are folded into the convs,
+so the net is built without them and fine-tuned as it is); --hard-negatives K weights by 1 + K
+the BCE of every pixel that model got wrong (its false positives, e.g. smoke read on the dark
+ceiling, and its misses).
 
 Writes PATH.onnx (what `fire_smoke.FireSmokeDetector` loads), PATH.json (the command, seed,
 data set command and validation metrics) and PATH.png (the training curve). The run is
@@ -34,9 +39,10 @@ H, W = 120, 160
 """The robot camera's frame, pixels; the exported model takes exactly this."""
 
 
-def _conv(cin: int, cout: int, stride: int = 1, dilation: int = 1) -> nn.Sequential:
-    return nn.Sequential(nn.Conv2d(cin, cout, 3, stride, padding=dilation, dilation=dilation, bias=False),
-                         nn.BatchNorm2d(cout), nn.ReLU(inplace=True))
+def _conv(cin: int, cout: int, stride: int = 1, dilation: int = 1, fused: bool = False) -> nn.Sequential:
+    """Conv 3x3 + batch norm + ReLU; fused: conv with a bias and no norm (an exported net's form)."""
+    return nn.Sequential(nn.Conv2d(cin, cout, 3, stride, padding=dilation, dilation=dilation, bias=fused),
+                         nn.Identity() if fused else nn.BatchNorm2d(cout), nn.ReLU(inplace=True))
 
 
 class SegNet(nn.Module):
@@ -44,14 +50,15 @@ class SegNet(nn.Module):
     plumes) and a skip decoder to stride 2; 1x1 head: 3 class logits + 1 density logit,
     upsampled bilinearly to the input size."""
 
-    def __init__(self, width: int = 16) -> None:
+    def __init__(self, width: int = 16, fused: bool = False) -> None:
         super().__init__()
         w1, w2, w3 = width, 2 * width, 4 * width
-        self.enc1 = nn.Sequential(_conv(3, w1, 2), _conv(w1, w1))
-        self.enc2 = nn.Sequential(_conv(w1, w2, 2), _conv(w2, w2))
-        self.enc3 = nn.Sequential(_conv(w2, w3, 2), _conv(w3, w3), _conv(w3, w3, dilation=2))
-        self.dec2 = _conv(w3 + w2, w2)
-        self.dec1 = _conv(w2 + w1, w1)
+        c = lambda *a, **k: _conv(*a, **k, fused=fused)  # noqa: E731
+        self.enc1 = nn.Sequential(c(3, w1, 2), c(w1, w1))
+        self.enc2 = nn.Sequential(c(w1, w2, 2), c(w2, w2))
+        self.enc3 = nn.Sequential(c(w2, w3, 2), c(w3, w3), c(w3, w3, dilation=2))
+        self.dec2 = c(w3 + w2, w2)
+        self.dec1 = c(w2 + w1, w1)
         self.head = nn.Conv2d(w1, len(CLASSES) + 1, 1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -61,6 +68,27 @@ class SegNet(nn.Module):
         d2 = self.dec2(torch.cat([F.interpolate(e3, size=e2.shape[2:], mode="bilinear", align_corners=False), e2], 1))
         d1 = self.dec1(torch.cat([F.interpolate(d2, size=e1.shape[2:], mode="bilinear", align_corners=False), e1], 1))
         return F.interpolate(self.head(d1), size=x.shape[2:], mode="bilinear", align_corners=False)
+
+
+def from_onnx(path: Path) -> SegNet:
+    """A fused SegNet holding the weights of an exported model (batch norms folded into the
+    convs by the export, whose initializer `net.X.weight_bias` is conv `X`'s bias; a model
+    exported from a fused net names it `net.X.bias`)."""
+    import onnx
+    from onnx import numpy_helper
+
+    weights = {i.name: numpy_helper.to_array(i) for i in onnx.load(str(path)).graph.initializer}
+    width = int(weights["net.enc1.0.0.weight"].shape[0])
+    net = SegNet(width, fused=True)
+    state = {}
+    for key in net.state_dict():
+        names = ["net." + key] + (["net." + key[:-len(".bias")] + ".weight_bias"] if key.endswith(".bias") else [])
+        name = next((n for n in names if n in weights), None)
+        if name is None:
+            raise DatasetError(f"{path}: no initializer {names[0]}; not a model this trainer exported")
+        state[key] = torch.from_numpy(np.array(weights[name], np.float32))
+    net.load_state_dict(state)
+    return net
 
 
 class _Probabilities(nn.Module):
@@ -100,11 +128,13 @@ def _load(root: Path) -> tuple[Dataset, npt.NDArray[np.uint8], npt.NDArray[np.ui
     return data, rgb, cls, density
 
 
-def _loss(logits: torch.Tensor, cls: torch.Tensor, density: torch.Tensor, pos_weight: torch.Tensor) -> torch.Tensor:
-    """BCE (positives up-weighted per class; objects are a few % of the pixels) + soft dice per
-    class, + BCE of the density logit towards its level on the smoke pixels of known density."""
+def _loss(logits: torch.Tensor, cls: torch.Tensor, density: torch.Tensor, pos_weight: torch.Tensor,
+          weight: torch.Tensor | None = None) -> torch.Tensor:
+    """BCE (positives up-weighted per class; objects are a few % of the pixels; optional
+    per-pixel weights, e.g. hard negatives) + soft dice per class, + BCE of the density logit
+    towards its level on the smoke pixels of known density."""
     c = logits[:, :len(CLASSES)]
-    bce = F.binary_cross_entropy_with_logits(c, cls, pos_weight=pos_weight[None, :, None, None])
+    bce = F.binary_cross_entropy_with_logits(c, cls, weight=weight, pos_weight=pos_weight[None, :, None, None])
     p = torch.sigmoid(c)
     inter = (p * cls).sum((0, 2, 3))
     dice = 1.0 - (2 * inter + 1.0) / (p.sum((0, 2, 3)) + cls.sum((0, 2, 3)) + 1.0)
@@ -115,19 +145,37 @@ def _loss(logits: torch.Tensor, cls: torch.Tensor, density: torch.Tensor, pos_we
 
 
 def _batch(rgb: npt.NDArray[np.uint8], cls: npt.NDArray[np.uint8], density: npt.NDArray[np.float32],
-           idx: npt.NDArray[np.int64], rng: np.random.Generator | None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Tensors for samples idx; with rng, light augmentation: horizontal flip and brightness /
-    contrast jitter (colour is the fire cue, so no hue change)."""
+           idx: npt.NDArray[np.int64], rng: np.random.Generator | None,
+           hard: npt.NDArray[np.uint8] | None = None, hard_weight: float = 0.0,
+           ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | None]:
+    """Tensors for samples idx (and per-pixel BCE weights 1 + hard_weight * hard); with rng,
+    light augmentation: horizontal flip and brightness / contrast jitter (colour is the fire
+    cue, so no hue change)."""
     x = rgb[idx].astype(np.float32) / 255.0
     y, d = cls[idx].astype(np.float32), density[idx]
+    w = None if hard is None else 1.0 + np.float32(hard_weight) * hard[idx].astype(np.float32)
     if rng is not None:
         flip = rng.random(len(idx)) < 0.5
         x[flip], y[flip], d[flip] = x[flip, :, ::-1], y[flip, :, :, ::-1], d[flip, :, ::-1]
+        if w is not None:
+            w[flip] = w[flip, :, :, ::-1]
         gain = rng.uniform(0.75, 1.25, (len(idx), 1, 1, 1)).astype(np.float32)
         bias = rng.uniform(-0.06, 0.06, (len(idx), 1, 1, 1)).astype(np.float32)
         x = np.clip(x * gain + bias, 0.0, 1.0)
     return (torch.from_numpy(np.ascontiguousarray(x.transpose(0, 3, 1, 2))),
-            torch.from_numpy(np.ascontiguousarray(y)), torch.from_numpy(np.ascontiguousarray(d)))
+            torch.from_numpy(np.ascontiguousarray(y)), torch.from_numpy(np.ascontiguousarray(d)),
+            None if w is None else torch.from_numpy(np.ascontiguousarray(w)))
+
+
+def hard_pixels(model: Path, rgb: npt.NDArray[np.uint8], cls: npt.NDArray[np.uint8]) -> npt.NDArray[np.uint8]:
+    """(N, 3, H, W) 1 where `model` (an exported detector) is wrong at its default thresholds:
+    a class pixel it misses or a background pixel it calls that class."""
+    detector = FireSmokeDetector(model)
+    out = np.zeros(cls.shape, np.uint8)
+    thresholds = np.array([detector.config.thresholds[k] for k in CLASSES], np.float32)[:, None, None]
+    for n in range(len(rgb)):
+        out[n] = (detector.probabilities(rgb[n])[:len(CLASSES)] > thresholds) != cls[n].astype(bool)
+    return out
 
 
 def export_onnx(net: SegNet, path: Path) -> None:
@@ -228,7 +276,8 @@ def _fraction(text: str) -> float:
 
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m robot_agent.perception.train_detector", description=__doc__.split("\n")[0])
-    p.add_argument("--data", type=Path, required=True, help="detection data set directory (fleet.dataset)")
+    p.add_argument("--data", type=Path, nargs="+", required=True,
+                   help="detection data set directories (fleet.dataset), trained on together")
     p.add_argument("--val", type=Path, help="a separately rendered detection data set to report metrics on")
     p.add_argument("--out", type=Path, required=True, help="the ONNX file to write (PATH.onnx)")
     p.add_argument("--epochs", type=_positive_int, default=20)
@@ -238,28 +287,41 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--width", type=_positive_int, default=16, help="channels of the first level")
     p.add_argument("--holdout", type=_fraction, default=0.1, help="fraction of --data held out")
     p.add_argument("--threads", type=_positive_int, default=1, help="torch CPU threads")
+    p.add_argument("--init", type=Path, help="start from this exported model (fine-tune) instead of at random")
+    p.add_argument("--hard-negatives", type=float, default=0.0, metavar="K",
+                   help="weight 1 + K on the pixels the --init model gets wrong (needs --init)")
     args = p.parse_args(argv)
     if args.out.suffix != ".onnx":
         p.error(f"--out must end in .onnx, got {args.out}")
     if not args.lr > 0:
         p.error(f"--lr must be > 0, got {args.lr}")
+    if args.hard_negatives < 0 or (args.hard_negatives and args.init is None):
+        p.error("--hard-negatives must be >= 0 and needs --init")
     try:
-        data, rgb, cls, density = _load(args.data)
+        loaded = [_load(root) for root in args.data]
         val = _load(args.val) if args.val else None
-    except (DatasetError, OSError, KeyError) as exc:
-        p.error(f"cannot read data set: {exc}")
+        init = from_onnx(args.init) if args.init else None
+    except (DatasetError, OSError, KeyError, ValueError) as exc:
+        p.error(f"cannot read data set or --init model: {exc}")
+    data = loaded[0][0]
+    labels = [label for d, *_ in loaded for label in d.labels]
+    rgb = np.concatenate([x[1] for x in loaded]) if len(loaded) > 1 else loaded[0][1]
+    cls = np.concatenate([x[2] for x in loaded]) if len(loaded) > 1 else loaded[0][2]
+    density = np.concatenate([x[3] for x in loaded]) if len(loaded) > 1 else loaded[0][3]
+    del loaded
+    hard = hard_pixels(args.init, rgb, cls) if args.hard_negatives else None
 
     torch.manual_seed(args.seed)
     torch.set_num_threads(args.threads)
     torch.use_deterministic_algorithms(True)
     rng = np.random.default_rng(args.seed)
-    order = rng.permutation(len(data))
-    n_hold = max(1, round(len(data) * args.holdout))
-    if len(data) - n_hold < 1:
+    order = rng.permutation(len(rgb))
+    n_hold = max(1, round(len(rgb) * args.holdout))
+    if len(rgb) - n_hold < 1:
         p.error(f"{args.data} has {len(data)} samples, too few to hold {n_hold} out")
     hold, train = np.sort(order[:n_hold]), order[n_hold:]
 
-    net = SegNet(args.width)
+    net = init if init is not None else SegNet(args.width)
     frac = cls[train].mean((0, 2, 3)).astype(np.float64)
     pos_weight = torch.tensor(np.clip(np.sqrt((1 - frac) / np.maximum(frac, 1e-6)), 1.0, 20.0), dtype=torch.float32)
     opt = torch.optim.AdamW(net.parameters(), lr=args.lr, weight_decay=1e-4)
@@ -274,8 +336,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                    file=sys.stderr)
         total = 0.0
         for i, start in enumerate(bar, 1):
-            x, y, d = _batch(rgb, cls, density, perm[start:start + args.batch_size], rng)
-            loss = _loss(net(x), y, d, pos_weight)
+            x, y, d, w = _batch(rgb, cls, density, perm[start:start + args.batch_size], rng, hard, args.hard_negatives)
+            loss = _loss(net(x), y, d, pos_weight, w)
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -284,14 +346,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             bar.set_postfix(loss=f"{total / i:.4f}")
         net.eval()
         with torch.no_grad():
-            hold_loss = np.mean([_loss(net(x), y, d, pos_weight).item() for x, y, d in
+            hold_loss = np.mean([_loss(net(x), y, d, pos_weight).item() for x, y, d, _ in
                                  (_batch(rgb, cls, density, hold[s:s + 64], None) for s in range(0, len(hold), 64))])
         history.append({"epoch": epoch, "train_loss": round(total / i, 5), "holdout_loss": round(float(hold_loss), 5)})
         tqdm.write(f"epoch {epoch}: train loss {total / i:.4f}, held-out loss {hold_loss:.4f}", file=sys.stderr)
 
     export_onnx(net, args.out)
     detector = FireSmokeDetector(args.out)
-    metrics = {"holdout": evaluate(detector, rgb[hold], cls[hold], [data.labels[i] for i in hold])}
+    metrics = {"holdout": evaluate(detector, rgb[hold], cls[hold], [labels[i] for i in hold])}
     if val is not None:
         vdata, vrgb, vcls, _ = val
         metrics["val"] = {"data": str(args.val), "command": vdata.manifest.get("command"),
@@ -300,7 +362,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         "command": shlex.join(["python", "-m", "robot_agent.perception.train_detector", *(argv if argv is not None else sys.argv[1:])]),
         "seed": args.seed, "epochs": args.epochs, "batch_size": args.batch_size, "lr": args.lr,
         "width": args.width, "threads": args.threads, "parameters": sum(t.numel() for t in net.parameters()),
-        "data": str(args.data), "data_command": data.manifest.get("command"), "data_samples": len(data),
+        "init": str(args.init) if args.init else None, "hard_negatives": args.hard_negatives,
+        "data": [str(d) for d in args.data],
+        "data_command": [Dataset(d, "detection").manifest.get("command") for d in args.data],
+        "data_samples": len(rgb),
         "holdout_samples": int(n_hold), "train_seconds": round(time.time() - started, 1),
         "input": [1, 3, H, W], "output": ["fire", "smoke", "person", "smoke_density"],
         "history": history, "metrics": metrics,

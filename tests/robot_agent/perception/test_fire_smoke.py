@@ -113,3 +113,35 @@ def test_training_refuses_a_missing_data_set(tmp_path: Path) -> None:
 
     with pytest.raises(SystemExit):
         train_detector.main(["--data", str(tmp_path / "none"), "--out", str(tmp_path / "m.onnx")])
+
+
+def test_an_exported_model_loads_back_for_fine_tuning(rendered: Dataset) -> None:
+    import torch
+
+    from robot_agent.perception.fire_smoke import DEFAULT_WEIGHTS
+    from robot_agent.perception.train_detector import _Probabilities, from_onnx
+
+    net = from_onnx(DEFAULT_WEIGHTS).eval()
+    rgb = rendered.arrays["rgb"][0]
+    with torch.no_grad():
+        ours = _Probabilities(net)(torch.from_numpy(rgb.transpose(2, 0, 1)[None].astype(np.float32) / 255.0))[0].numpy()
+    np.testing.assert_allclose(ours, FireSmokeDetector().probabilities(rgb), atol=1e-4)
+
+
+def test_fine_tuning_on_two_sets_with_hard_negatives(rendered: Dataset, tmp_path: Path) -> None:
+    import json
+
+    from robot_agent.perception import train_detector
+
+    first = tmp_path / "first.onnx"
+    assert train_detector.main(["--data", str(rendered.root), "--out", str(first), "--epochs", "1",
+                                "--seed", "0", "--width", "4", "--holdout", "0.2"]) == 0
+    out = tmp_path / "tuned.onnx"
+    assert train_detector.main(["--data", str(rendered.root), str(rendered.root), "--out", str(out), "--epochs", "1",
+                                "--seed", "0", "--holdout", "0.2", "--init", str(first),
+                                "--hard-negatives", "3"]) == 0
+    sidecar = json.loads(out.with_suffix(".json").read_text())
+    assert sidecar["data_samples"] == 2 * len(rendered) and sidecar["hard_negatives"] == 3
+    assert FireSmokeDetector(out).probabilities(rendered.arrays["rgb"][0]).shape == (4, 120, 160)
+    with pytest.raises(SystemExit):
+        train_detector.main(["--data", str(rendered.root), "--out", str(out), "--hard-negatives", "3"])
