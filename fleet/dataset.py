@@ -46,7 +46,7 @@ from fleet.hazards.people import Appearance, FloorGrid, PersonSpec
 from fleet.scenarios import ROSTER, intruder_appearance
 from fleet.sensors import CameraConfig
 from fleet.sim import SimConfig, Simulator
-from shared.datasets import CROP_H, CROP_W, KINDS, MASK_BITS, DatasetWriter
+from shared.datasets import KINDS, MASK_BITS, DatasetWriter, person_crop
 from shared.facility import Facility, load_facility
 from shared.messages import CameraIntrinsics
 
@@ -456,25 +456,9 @@ def _reid_view(scene: Scene, spec: PersonSpec, tries: int = 60) -> tuple[npt.NDA
         u0, v0, u1, v1 = inst.box
         if u0 == 0 or v0 == 0 or u1 == k.width - 1 or v1 == k.height - 1:
             continue  # cut off by the frame
-        return crop_person(rgb, inst.box), {"distance": round(d, 3), "angle_deg": round(math.degrees(angle) % 360, 1),
+        return person_crop(rgb, inst.box), {"distance": round(d, 3), "angle_deg": round(math.degrees(angle) % 360, 1),
                                             "box": list(inst.box)}
     raise RuntimeError(f"no clear view of {spec.person_id} in {tries} tries")
-
-
-def crop_person(rgb: npt.NDArray[np.uint8], box: tuple[int, int, int, int], margin: float = 0.08) -> npt.NDArray[np.uint8]:
-    """The box grown by `margin`, padded to CROP_H:CROP_W around its centre (black outside
-    the image) and resized to CROP_H x CROP_W."""
-    u0, v0, u1, v1 = box
-    h = max(v1 - v0 + 1, (u1 - u0 + 1) * CROP_H / CROP_W) * (1 + 2 * margin)
-    w = h * CROP_W / CROP_H
-    cu, cv = (u0 + u1 + 1) / 2, (v0 + v1 + 1) / 2
-    a, b = round(cu - w / 2), round(cv - h / 2)
-    wi, hi = max(1, round(w)), max(1, round(h))
-    pad = max(0, -a, -b, a + wi - rgb.shape[1], b + hi - rgb.shape[0])
-    img = cv2.copyMakeBorder(rgb, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=0) if pad else rgb
-    patch = img[b + pad: b + pad + hi, a + pad: a + pad + wi]
-    interp = cv2.INTER_AREA if hi > CROP_H else cv2.INTER_LINEAR
-    return cv2.resize(patch, (CROP_W, CROP_H), interpolation=interp)
 
 
 # ---------------------------------------------------------------- thermal

@@ -9,8 +9,9 @@ Matching rules, per hazard type (the paper's table: fire, smoke, thermal anomaly
   `INSIDE_MATCH`): a flame seen as two boxes is one hazard found, not a false alarm. A true
   instance is recalled when some true-positive prediction matches it.
 * intruder: a person the personnel database does not know. True instances are the visible
-  unauthorised people at least `MIN_PERSON_HEIGHT_PX` tall (smaller people are too few pixels
-  to identify at 160 x 120, ~8 m away, and are ignore regions); a person prediction flagged
+  unauthorised people at least `MIN_PERSON_HEIGHT_PX` tall and whole in the frame (smaller
+  people, ~8 m away at 160 x 120, and people cut by the frame's edge are too little of a
+  person to identify, and are ignore regions); a person prediction flagged
   intruder that matches a worker (or no one) is a false alarm, and an intruder never flagged
   is a miss. The curve sweeps the prediction's `intruder_score`.
 * thermal anomaly: one decision per view (baseline and current pair). A warning on a view
@@ -136,7 +137,8 @@ def score_detection(labels: list[dict], predictions: list[dict]) -> dict[str, Co
         people = [i for i in label["instances"] if i["kind"] == "person"]
         flagged = [(float(d.get("intruder_score", 0.0)), _box(d["box"]), bool(d.get("intruder")))
                    for d in dets if d["kind"] == "person"]
-        _score_intruders(out["intruder"], people, flagged)
+        k = label["intrinsics"]
+        _score_intruders(out["intruder"], people, flagged, int(k["width"]), int(k["height"]))
         for c in out.values():
             c.latency_ms.append(float(pred.get("latency_ms", 0.0)))
     return out
@@ -161,10 +163,12 @@ def _score_instances(c: Counts, truths: list[dict], preds: list[tuple[float, Box
     c.recalled += sum(found)
 
 
-def _score_intruders(c: Counts, people: list[dict], preds: list[tuple[float, Box, bool]]) -> None:
+def _score_intruders(c: Counts, people: list[dict], preds: list[tuple[float, Box, bool]],
+                     width: int, height: int) -> None:
     def identifiable(p: dict) -> bool:
-        b = _box(p["box"])
-        return p["pixels"] >= MIN_PIXELS and b[3] - b[1] + 1 >= MIN_PERSON_HEIGHT_PX
+        u0, v0, u1, v1 = _box(p["box"])
+        return (p["pixels"] >= MIN_PIXELS and v1 - v0 + 1 >= MIN_PERSON_HEIGHT_PX
+                and u0 > 0 and v0 > 0 and u1 < width - 1 and v1 < height - 1)
 
     intruders = [_box(p["box"]) for p in people if identifiable(p) and not p.get("authorized", True)]
     workers = [_box(p["box"]) for p in people if identifiable(p) and p.get("authorized", True)]

@@ -44,6 +44,7 @@ from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 import numpy.typing as npt
 
@@ -54,6 +55,8 @@ CLASSES = ("fire", "smoke", "person")
 MASK_BITS = {"fire": 1, "smoke": 2, "person": 4}
 CROP_H, CROP_W = 128, 64
 """Person crops for re-identification, pixels (a person is about twice as tall as wide)."""
+CROP_MARGIN = 0.08
+"""A person crop is the box grown by this fraction on each side (see `person_crop`)."""
 ARRAYS = {"detection": ("rgb", "depth", "masks"), "reid": ("crops",), "thermal": ("baseline", "current")}
 
 
@@ -188,3 +191,27 @@ def box_iou(a: Box, b: Box) -> float:
         return 0.0
     inter = iw * ih
     return inter / float(box_area(a) + box_area(b) - inter)
+
+
+def person_crop(rgb: npt.NDArray[np.uint8], box: Box, margin: float = CROP_MARGIN) -> npt.NDArray[np.uint8]:
+    """The person in an inclusive pixel box of an (H, W, 3) frame as a CROP_H x CROP_W crop.
+
+    The box is grown by `margin` on each side and padded to the crop's 1:2 aspect about its
+    centre (black outside the frame), then resized. Re-id training crops, enrolment photos and
+    the robot's live crops are all cut here, so a network sees people framed one way.
+    """
+    if rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise ValueError(f"frame shape {rgb.shape}, expected (H, W, 3)")
+    u0, v0, u1, v1 = (int(x) for x in box)
+    if u1 < u0 or v1 < v0:
+        raise ValueError(f"empty box {box}")
+    h = max(v1 - v0 + 1, (u1 - u0 + 1) * CROP_H / CROP_W) * (1 + 2 * margin)
+    w = h * CROP_W / CROP_H
+    cu, cv = (u0 + u1 + 1) / 2, (v0 + v1 + 1) / 2
+    a, b = round(cu - w / 2), round(cv - h / 2)
+    wi, hi = max(1, round(w)), max(1, round(h))
+    pad = max(0, -a, -b, a + wi - rgb.shape[1], b + hi - rgb.shape[0])
+    img = cv2.copyMakeBorder(rgb, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=0) if pad else rgb
+    patch = img[b + pad: b + pad + hi, a + pad: a + pad + wi]
+    interp = cv2.INTER_AREA if hi > CROP_H else cv2.INTER_LINEAR
+    return cv2.resize(patch, (CROP_W, CROP_H), interpolation=interp)

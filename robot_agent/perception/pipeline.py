@@ -19,14 +19,16 @@ from robot_agent.perception.depth import decode_depth_mm
 from robot_agent.perception.detection import DETECTION_KINDS, Detection, severity
 from robot_agent.perception.fire_smoke import FireSmokeDetector
 from robot_agent.perception.localize import localize, localize_mask
-from robot_agent.perception.reid import ReidEncoder, crop
+from robot_agent.perception.reid import ReidEncoder
+from shared.datasets import person_crop
 from shared.messages import RgbdFrame
 
 MATCH_THRESHOLD = 0.7
 """The paper's re-identification threshold on cosine similarity."""
 MIN_IDENTIFY_PX = 24
 """A person shorter than this in the image (beyond ~8 m at 160 x 120) is too few pixels to
-re-identify: seen, tracked, but neither known nor unknown until the robot is nearer."""
+re-identify: seen, tracked, but neither known nor unknown until the robot is nearer. So is a
+person cut by the frame's edge (half a helmet, half a vest): until the robot sees all of them."""
 
 
 class FrameError(ValueError):
@@ -56,6 +58,12 @@ class Sighting:
     @property
     def unknown_person(self) -> bool:
         return self.match is not None and self.match.person_id is None
+
+
+def identifiable(box: tuple[int, int, int, int], width: int, height: int) -> bool:
+    """Tall enough and whole in the frame to re-identify (see MIN_IDENTIFY_PX)."""
+    u0, v0, u1, v1 = box
+    return v1 - v0 + 1 >= MIN_IDENTIFY_PX and u0 > 0 and v0 > 0 and u1 < width - 1 and v1 < height - 1
 
 
 def decode_rgb(frame: RgbdFrame) -> npt.NDArray[np.uint8]:
@@ -89,7 +97,7 @@ class Perception:
             raise FrameError(str(exc)) from None
         probs = self.detector.probabilities(rgb)
         detections = self.detector.detections(probs)
-        people = [d for d in detections if d.kind == "person" and d.box[3] - d.box[1] + 1 >= MIN_IDENTIFY_PX]
+        people = [d for d in detections if d.kind == "person" and identifiable(d.box, rgb.shape[1], rgb.shape[0])]
         matches = self._identify(rgb, people)
         k = frame.intrinsics
         out = []
@@ -111,7 +119,7 @@ class Perception:
     def _identify(self, rgb: npt.NDArray[np.uint8], people: list[Detection]) -> dict[int, Match]:
         if not people or self.encoder is None:
             return {}
-        embeddings = self.encoder.embed([crop(rgb, d.box) for d in people])
+        embeddings = self.encoder.embed([person_crop(rgb, d.box) for d in people])
         if self.personnel is None:
             return {id(d): Match(None, 0.0, None) for d in people}
         return {id(d): self.personnel.match(e, self.match_threshold) for d, e in zip(people, embeddings)}

@@ -82,28 +82,3 @@ def cosine(a: npt.ArrayLike, b: npt.ArrayLike) -> npt.NDArray[np.float32] | floa
     a, b = np.asarray(a, np.float32), np.asarray(b, np.float32)
     sim = normalise(np.atleast_2d(a)) @ normalise(np.atleast_2d(b)).T
     return float(sim[0, 0]) if a.ndim == 1 and b.ndim == 1 else sim
-
-
-def crop(rgb: npt.NDArray[np.uint8], box: tuple[int, int, int, int]) -> npt.NDArray[np.uint8]:
-    """The person in inclusive pixel box (u0, v0, u1, v1) of an (H, W, 3) frame, widened or
-    heightened about its centre to the crops' 2:1 aspect so resizing does not squash the
-    person; the part outside the frame is padded black."""
-    if rgb.ndim != 3 or rgb.shape[2] != 3:
-        raise ValueError(f"frame shape {rgb.shape}, expected (H, W, 3)")
-    u0, v0, u1, v1 = (int(x) for x in box)
-    if u1 < u0 or v1 < v0:
-        raise ValueError(f"empty box {box}")
-    w, h = u1 - u0 + 1, v1 - v0 + 1
-    aspect = CROP_H / CROP_W
-    if h < aspect * w:
-        h = round(aspect * w)
-    else:
-        w = round(h / aspect)
-    top = (v0 + v1 + 1) // 2 - h // 2
-    left = (u0 + u1 + 1) // 2 - w // 2
-    out = np.zeros((h, w, 3), np.uint8)
-    fv0, fv1 = max(top, 0), min(top + h, rgb.shape[0])
-    fu0, fu1 = max(left, 0), min(left + w, rgb.shape[1])
-    if fv1 > fv0 and fu1 > fu0:
-        out[fv0 - top:fv1 - top, fu0 - left:fu1 - left] = rgb[fv0:fv1, fu0:fu1]
-    return out

@@ -7,6 +7,11 @@ import pytest
 from fleet.scoring import score_detection, score_thermal
 
 
+def frame(instances: list[dict]) -> dict:
+    return {"instances": instances, "intrinsics": {"fx": 100.0, "fy": 100.0, "cx": 80.0, "cy": 60.0,
+                                                   "width": 160, "height": 120}}
+
+
 def inst(kind: str, box, pixels: int = 500, **attrs) -> dict:
     return {"kind": kind, "id": f"{kind}_x", "box": list(box), "pixels": pixels, **attrs}
 
@@ -17,10 +22,10 @@ def det(kind: str, box, confidence: float = 0.9, **extra) -> dict:
 
 def test_fire_hits_misses_fragments_and_ignored_small_fires() -> None:
     labels = [
-        {"instances": [inst("fire", (10, 10, 49, 49), world=[5.0, 2.0, 0.5])]},  # found, as two fragments
-        {"instances": [inst("fire", (100, 50, 139, 99))]},                # missed
-        {"instances": []},                                                # a false alarm
-        {"instances": [inst("fire", (0, 0, 3, 3), pixels=10)]},           # too small: ignored
+        frame([inst("fire", (10, 10, 49, 49), world=[5.0, 2.0, 0.5])]),  # found, as two fragments
+        frame([inst("fire", (100, 50, 139, 99))]),                # missed
+        frame([]),                                                # a false alarm
+        frame([inst("fire", (0, 0, 3, 3), pixels=10)]),           # too small: ignored
     ]
     preds = [
         {"detections": [det("fire", (10, 10, 30, 49), world=[5.3, 2.4, 0.6]), det("fire", (31, 10, 49, 49), 0.8)],
@@ -43,8 +48,9 @@ def test_fire_hits_misses_fragments_and_ignored_small_fires() -> None:
 
 
 def test_intruders_are_scored_against_authorisation_not_against_person_boxes() -> None:
-    labels = [{"instances": [inst("person", (10, 10, 40, 100), authorized=False),
-                             inst("person", (80, 10, 110, 100), authorized=True)]}]
+    labels = [frame([inst("person", (10, 10, 40, 100), authorized=False),
+                     inst("person", (80, 10, 110, 100), authorized=True),
+                     inst("person", (0, 10, 20, 100), authorized=False)])]  # cut by the edge: ignored
     flagged_worker = [{"detections": [det("person", (10, 10, 40, 100), intruder=True, intruder_score=0.8),
                                       det("person", (80, 10, 110, 100), intruder=True, intruder_score=0.6)]}]
     c = score_detection(labels, flagged_worker)["intruder"]
@@ -55,6 +61,9 @@ def test_intruders_are_scored_against_authorisation_not_against_person_boxes() -
     assert c.f1 == 1.0
     # The unflagged worker stays on the curve: a lower threshold would have flagged it.
     assert len(c.scores) == 2
+    edge = [{"detections": [det("person", (0, 10, 20, 100), intruder=True, intruder_score=0.9)]}]
+    c = score_detection(labels, edge)["intruder"]
+    assert (c.positives, c.tp, c.fp) == (1, 0, 0)
 
 
 def test_thermal_needs_the_warning_on_the_hot_spot() -> None:
@@ -70,6 +79,6 @@ def test_thermal_needs_the_warning_on_the_hot_spot() -> None:
 
 def test_mismatched_lengths_and_bad_boxes_are_refused() -> None:
     with pytest.raises(ValueError, match="predictions for"):
-        score_detection([{"instances": []}], [])
+        score_detection([frame([])], [])
     with pytest.raises(ValueError, match="box"):
-        score_detection([{"instances": []}], [{"detections": [det("fire", (1, 2, 3))]}])
+        score_detection([frame([])], [{"detections": [det("fire", (1, 2, 3))]}])

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from robot_agent.perception.reid import EMBEDDING_DIM, ReidEncoder, cosine, crop
-from shared.datasets import Dataset
+from robot_agent.perception.reid import EMBEDDING_DIM, ReidEncoder, cosine
+from shared.datasets import CROP_H, CROP_W, Dataset, person_crop
 from tests.support.reid_data import ENROL, QUERY, render_reid
 
 
@@ -46,18 +46,19 @@ def test_missing_weights_say_how_to_train(tmp_path):
         ReidEncoder(tmp_path / "none.onnx")
 
 
-def test_crop_pads_a_box_to_two_to_one_about_its_centre():
-    frame = np.arange(120 * 160 * 3, dtype=np.uint32).reshape(120, 160, 3).astype(np.uint8)
-    c = crop(frame, (70, 20, 89, 39))  # 20 x 20 box -> 20 wide, 40 tall
-    assert c.shape == (40, 20, 3)
-    np.testing.assert_array_equal(c, frame[10:50, 70:90])
-    edge = crop(frame, (0, 0, 9, 59))  # 10 x 60 -> 30 x 60, 10 px hanging off the left
-    assert edge.shape == (60, 30, 3)
-    assert not edge[:, :10].any()
-    np.testing.assert_array_equal(edge[:, 10:], frame[0:60, 0:20])
-    assert crop(frame, (0, 0, 0, 0)).shape[0] == 2 * crop(frame, (0, 0, 0, 0)).shape[1]
+def test_person_crop_grows_the_box_pads_it_to_one_by_two_and_resizes():
+    frame = np.zeros((120, 160, 3), np.uint8)
+    frame[20:60, 70:90] = 200  # a 20 x 40 person
+    c = person_crop(frame, (70, 20, 89, 59))
+    assert c.shape == (CROP_H, CROP_W, 3)
+    lit = np.nonzero(c[..., 0] > 100)
+    # The box fills the crop but for the 8 % margin on each side.
+    assert lit[0].min() == pytest.approx(0.08 / 1.16 * CROP_H, abs=2)
+    assert lit[1].max() == pytest.approx((1 - 0.08 / 1.16) * CROP_W, abs=2)
+    edge = person_crop(frame, (0, 0, 9, 59))  # hangs off the frame: padded black
+    assert edge.shape == (CROP_H, CROP_W, 3) and not edge[:, :8].any()
     with pytest.raises(ValueError, match="empty box"):
-        crop(frame, (10, 10, 5, 20))
+        person_crop(frame, (10, 10, 5, 20))
 
 
 def test_cosine():
