@@ -1,7 +1,7 @@
 """Train the fire / smoke / person segmentation net on a rendered detection data set; export ONNX.
 
     python -m robot_agent.perception.train_detector --data DIR [DIR ...] [--val DIR] --out PATH.onnx \
-        --epochs E --seed S [--init OLD.onnx --hard-negatives K]
+        --epochs E --seed S [--init OLD.onnx --hard-negatives K] [--smoke-weight M]
 
 With --init the net starts from an exported model (its batch norms are folded into the convs,
 so the net is built without them and fine-tuned as it is); --hard-negatives K weights by 1 + K
@@ -290,6 +290,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--init", type=Path, help="start from this exported model (fine-tune) instead of at random")
     p.add_argument("--hard-negatives", type=float, default=0.0, metavar="K",
                    help="weight 1 + K on the pixels the --init model gets wrong (needs --init)")
+    p.add_argument("--smoke-weight", type=float, default=1.0, metavar="M",
+                   help="multiply the smoke positives' BCE weight by M (1: the class-frequency weight alone)")
     args = p.parse_args(argv)
     if args.out.suffix != ".onnx":
         p.error(f"--out must end in .onnx, got {args.out}")
@@ -297,6 +299,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         p.error(f"--lr must be > 0, got {args.lr}")
     if args.hard_negatives < 0 or (args.hard_negatives and args.init is None):
         p.error("--hard-negatives must be >= 0 and needs --init")
+    if not args.smoke_weight > 0:
+        p.error(f"--smoke-weight must be > 0, got {args.smoke_weight}")
     try:
         loaded = [_load(root) for root in args.data]
         val = _load(args.val) if args.val else None
@@ -323,7 +327,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     net = init if init is not None else SegNet(args.width)
     frac = cls[train].mean((0, 2, 3)).astype(np.float64)
-    pos_weight = torch.tensor(np.clip(np.sqrt((1 - frac) / np.maximum(frac, 1e-6)), 1.0, 20.0), dtype=torch.float32)
+    pos_weight = np.clip(np.sqrt((1 - frac) / np.maximum(frac, 1e-6)), 1.0, 20.0)
+    pos_weight[CLASSES.index("smoke")] *= args.smoke_weight
+    pos_weight = torch.tensor(pos_weight, dtype=torch.float32)
     opt = torch.optim.AdamW(net.parameters(), lr=args.lr, weight_decay=1e-4)
     steps = args.epochs * -(-len(train) // args.batch_size)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=args.lr, total_steps=steps, pct_start=0.1)
@@ -363,6 +369,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "seed": args.seed, "epochs": args.epochs, "batch_size": args.batch_size, "lr": args.lr,
         "width": args.width, "threads": args.threads, "parameters": sum(t.numel() for t in net.parameters()),
         "init": str(args.init) if args.init else None, "hard_negatives": args.hard_negatives,
+        "smoke_weight": args.smoke_weight, "pos_weight": [round(float(v), 4) for v in pos_weight],
         "data": [str(d) for d in args.data],
         "data_command": [Dataset(d, "detection").manifest.get("command") for d in args.data],
         "data_samples": len(rgb),
