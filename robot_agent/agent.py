@@ -11,10 +11,10 @@ from __future__ import annotations
 import argparse
 import logging
 import os
+from pathlib import Path
 import signal
 import threading
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import zenoh
@@ -36,36 +36,16 @@ from robot_agent.planning.navigator import Navigator
 from robot_agent.planning.obstacle_layer import ObstacleLayer
 from robot_agent.planning.occupancy import OccupancyGrid
 from shared.clock import Clock, RealtimeClock, SyncClock
-from shared.codec import encode
 from shared.facility import Facility, FacilityError, load_facility
-from shared.g1 import (
-    G1_BODY_RADIUS,
-    G1_MAX_LATERAL_SPEED,
-    G1_MAX_YAW_RATE,
-    G1_PATROL_SPEED,
-)
+from shared.g1 import G1_BODY_RADIUS, G1_MAX_LATERAL_SPEED, G1_MAX_YAW_RATE, G1_PATROL_SPEED
 from shared.keys import Keys
 from shared.messages import (
-    MAX_PATH_POINTS,
-    MAX_RECENT_VISITS,
-    CheckpointVisit,
-    ClockTick,
-    Odometry,
-    PatrolTask,
-    Pose2D,
-    RgbdFrame,
-    RobotState,
-    ThermalFrame,
-    check_id,
+    MAX_PATH_POINTS, MAX_RECENT_VISITS, CheckpointVisit, ClockTick, Odometry, PatrolTask, Pose2D, RgbdFrame,
+    RobotState, ThermalFrame, check_id,
 )
+from shared.codec import encode
 from shared.transport import (
-    DropCounter,
-    add_transport_args,
-    open_session,
-    put,
-    transport_from_args,
-    typed_handler,
-    wait_matched,
+    DropCounter, add_transport_args, open_session, put, transport_from_args, typed_handler, wait_matched,
 )
 
 log = logging.getLogger("robot_agent")

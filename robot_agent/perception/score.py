@@ -25,11 +25,9 @@ import numpy as np
 from tqdm import tqdm
 
 from robot_agent.memory.personnel import PersonnelDatabase, enroll_dataset
-from robot_agent.perception.fire_smoke import DEFAULT_WEIGHTS as DETECTOR_WEIGHTS
-from robot_agent.perception.fire_smoke import FireSmokeDetector
+from robot_agent.perception.fire_smoke import DEFAULT_WEIGHTS as DETECTOR_WEIGHTS, FireSmokeDetector
 from robot_agent.perception.pipeline import MATCH_THRESHOLD, Perception
-from robot_agent.perception.reid import DEFAULT_WEIGHTS as REID_WEIGHTS
-from robot_agent.perception.reid import ReidEncoder
+from robot_agent.perception.reid import DEFAULT_WEIGHTS as REID_WEIGHTS, ReidEncoder
 from robot_agent.perception.thermal import TAU_WARNING_C, anomaly
 from shared.datasets import Dataset, DatasetError, write_jsonl
 from shared.messages import CameraIntrinsics, RgbdFrame
