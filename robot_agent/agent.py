@@ -11,10 +11,10 @@ from __future__ import annotations
 import argparse
 import logging
 import os
-from pathlib import Path
 import signal
 import threading
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import zenoh
