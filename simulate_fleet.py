@@ -34,6 +34,9 @@ SCENARIOS = ("patrol", "fire", "thermal", "intruder", "mixed")
 """fleet.scenarios.SCENARIOS (not imported: this launcher imports no wing; a test keeps them equal)."""
 LOCOMOTION = ("kinematic",)
 STOP_GRACE_S = 4.0
+SYNC_START_HOUR = 8.0
+"""A --sync run's fleet time starts at 0 (midnight UTC); the agents take it as 08:00 local, the
+day shift, so workers in their zones keep the access rules' hours."""
 ENROL_PHOTOS = 48
 """Photos of the roster rendered for enrolment (six per worker)."""
 """SIGTERM-to-SIGKILL grace per child; all children are signalled at once, so the whole
@@ -119,6 +122,8 @@ def children(args: argparse.Namespace, endpoint: str, run_dir: Path, personnel: 
         sim.append("--no-cameras")
     # Each simulated robot starts fresh: its own alert outbox and thermal baselines, in the run's folder.
     perception = ["--personnel-db", str(personnel)] if personnel else ["--no-perception"]
+    if args.sync:
+        perception += ["--utc-offset", str(SYNC_START_HOUR)]
     agents = [Child(rid, ["-m", "robot_agent", "--id", rid, *common, "--facility", args.facility,
                           "--seed", str(args.seed + i), "--state-dir", str(run_dir / rid), *perception, *sync])
               for i, rid in enumerate(robot_ids)]

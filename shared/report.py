@@ -105,7 +105,7 @@ class RunRecorder:
                 "collisions": sum(r["collisions"] for r in robots),
                 "alerts": [{"id": a.alert_id, "robot": a.robot_id, "hazard": a.hazard, "time": round(a.stamp - t0, 3),
                             "severity": round(a.severity, 4), "stage": a.stage,
-                            "position": [round(a.position[0], 2), round(a.position[1], 2)]}
+                            "position": [round(a.position[0], 2), round(a.position[1], 2)], "summary": a.summary}
                            for a in sorted(self.alerts.values(), key=lambda a: (a.stamp, a.alert_id))],
                 "incidents": [],
                 "messages": dict(sorted(self.counts.items())),
