@@ -8,7 +8,9 @@ once its track is confirmed (three hits in five frames: one noisy frame alerts n
 * smoke with no fire track within `SMOKE_FIRE_RADIUS_M`: smoke from a fire out of sight;
 * a person the personnel database does not know, or knows but the zone's access rule
   excludes at this hour (`perception.access`: restricted zone, time not allowed, not
-  authorised), as an intruder.
+  authorised), as an intruder. Who a person is, is the track's vote: every frame that
+  identified them (near enough, whole in view) votes for a personnel id or for "unknown",
+  and the decision waits for `MIN_ID_VOTES` votes; one bad crop names nobody.
 
 An alerted hazard is not alerted again while it stays within `realert_radius_m` of where it
 was alerted, for `realert_s` seconds, so a robot passing the same fire on every round sends
@@ -18,6 +20,7 @@ one alert, not one per round. The paper's ReAct loop replaces these rules in ano
 from __future__ import annotations
 
 import math
+from collections import Counter
 from dataclasses import dataclass, field
 
 from robot_agent.memory.personnel import Match
@@ -28,6 +31,7 @@ from robot_agent.understanding.tracks import MultiTracker, Observation, Track
 from shared.facility import Facility
 
 SMOKE_FIRE_RADIUS_M = 3.0
+MIN_ID_VOTES = 3
 SECONDS_PER_HOUR = 3600.0
 
 
@@ -70,6 +74,8 @@ class HazardWatch:
     tracker: MultiTracker = field(init=False)
     _stages: dict[str, FireStageEstimator] = field(init=False, default_factory=dict)
     _alerted: list[_Alerted] = field(init=False, default_factory=list)
+    _votes: dict[str, Counter] = field(init=False, default_factory=dict)
+    """Person track id -> (person_id or None, role, authorized) -> frames that said so."""
 
     def __post_init__(self) -> None:
         self.tracker = MultiTracker(self.robot_id)
@@ -96,15 +102,21 @@ class HazardWatch:
             if all(_dist(f.position, t.position) > SMOKE_FIRE_RADIUS_M for f in fires):
                 alerts += self._maybe("smoke", t, now, 0,
                                       f"{t.attributes.get('density', '')} smoke, no flame in sight".strip())
+        for t in self.tracker.tracks(include_tentative=True):
+            if t.kind == "person" and t.last_seen == now and "similarity" in t.attributes:
+                a = t.attributes
+                self._votes.setdefault(t.track_id, Counter())[(a["person_id"], a["role"], a["authorized"])] += 1
         for t in tracks:
-            if t.kind == "person":
-                match = Match(t.attributes.get("person_id"), float(t.attributes.get("similarity", 0.0)),
-                              t.attributes.get("role"), bool(t.attributes.get("authorized", False)))
-                decision = check_access(self.facility, t.position, self.hour(now), match)
-                if decision.alert:
-                    alerts += self._maybe("intruder", t, now, 0, f"{decision.reason} ({decision.zone})")
+            votes = self._votes.get(t.track_id)
+            if t.kind != "person" or votes is None or sum(votes.values()) < MIN_ID_VOTES:
+                continue
+            (person_id, role, authorized), _ = votes.most_common(1)[0]
+            decision = check_access(self.facility, t.position, self.hour(now), Match(person_id, 0.0, role, authorized))
+            if decision.alert:
+                alerts += self._maybe("intruder", t, now, 0, f"{decision.reason} ({decision.zone})")
         live = {t.track_id for t in self.tracker.tracks(include_tentative=True)}
         self._stages = {k: v for k, v in self._stages.items() if k in live}
+        self._votes = {k: v for k, v in self._votes.items() if k in live}
         return alerts
 
     def _maybe(self, hazard: str, track: Track, now: float, stage: int, summary: str) -> list[HazardAlert]:

@@ -64,3 +64,11 @@ def test_utc_offset_moves_the_access_hours(facility) -> None:
     watch = HazardWatch(facility, "g1_0", utc_offset_h=-6.0)
     assert watch.hour(12 * 3600.0) == pytest.approx(6.0)
     assert run(watch, [[person(36.0, 36.0, QA)]] * 6, t0=12 * 3600.0)  # 06:00 local: before 7 h
+
+
+def test_identity_is_the_tracks_vote_and_unidentified_people_wait(facility) -> None:
+    noon = 12 * 3600.0
+    one_bad_crop = [[person(36.0, 36.0, QA)]] * 3 + [[person(36.0, 36.0, UNKNOWN)]] + [[person(36.0, 36.0, QA)]] * 3
+    assert run(HazardWatch(facility, "g1_0"), one_bad_crop, t0=noon) == []
+    far = Sighting(Detection("person", (70, 50, 74, 60), 0.9, 40), 0.0, "", (36.0, 36.0, 0.9), None)
+    assert run(HazardWatch(facility, "g1_0"), [[far]] * 10, t0=noon) == []  # seen, not yet identified
