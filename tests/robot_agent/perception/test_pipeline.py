@@ -73,7 +73,7 @@ def test_workers_are_recognised_and_intruders_are_not(perception, frames) -> Non
         sightings = sightings_of(perception, frames, i)
         for p in people:
             s = matched(sightings, p)
-            if s is None:
+            if s is None or s.match is None:  # missed, or seen too small or cut by the edge to identify
                 continue
             if p["authorized"]:
                 seen["worker"] += 1
@@ -91,3 +91,11 @@ def test_frames_that_do_not_decode_are_refused(perception, frames) -> None:
         perception.rgbd(replace(good, rgb_jpeg=b"not a jpeg"))
     with pytest.raises(FrameError, match="16-bit PNG"):
         perception.rgbd(replace(good, depth_png=b""))
+
+
+def test_only_people_tall_enough_and_whole_in_view_are_identified() -> None:
+    from robot_agent.perception.pipeline import identifiable
+    assert identifiable((50, 20, 65, 60), 160, 120)
+    assert not identifiable((50, 20, 65, 40), 160, 120)   # 21 px tall: too far
+    assert not identifiable((0, 20, 15, 60), 160, 120)    # cut by the left edge
+    assert not identifiable((50, 0, 65, 60), 160, 120)    # head out of the frame
