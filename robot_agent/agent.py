@@ -31,6 +31,7 @@ from robot_agent.perception.fire_smoke import FireSmokeDetector
 from robot_agent.perception.pipeline import FrameError, Perception
 from robot_agent.perception.reid import ReidEncoder
 from robot_agent.perception.thermal import ThermalFrameError
+from robot_agent.perception.yolo_onnx import YoloOnnxDetector
 from robot_agent.planning.mppi import MPPI, MPPIConfig
 from robot_agent.planning.navigator import Navigator
 from robot_agent.planning.obstacle_layer import ObstacleLayer
@@ -77,6 +78,8 @@ class AgentConfig:
         personnel_db: the personnel database (SQLite) people are recognised against; None:
             nobody is known, and everyone in a restricted zone is an intruder.
         utc_offset_h: plant local time minus fleet time, hours (zone access hours are local).
+        yolo_onnx: a YOLOv8 detector exported to ONNX (e.g. trained on D-Fire) to use instead
+            of the project's fire / smoke / person network; None: the project's.
     """
 
     robot_id: str
@@ -93,6 +96,7 @@ class AgentConfig:
     perception: bool = True
     personnel_db: str | None = None
     utc_offset_h: float = 0.0
+    yolo_onnx: str | None = None
 
     @property
     def period(self) -> float:
@@ -167,7 +171,8 @@ class Agent:
             encoder = ReidEncoder()
             if config.personnel_db is not None:
                 self._personnel = PersonnelDatabase(config.personnel_db, encoder)
-            self.perception = Perception(FireSmokeDetector(), encoder, self._personnel)
+            detector = YoloOnnxDetector(config.yolo_onnx) if config.yolo_onnx else FireSmokeDetector()
+            self.perception = Perception(detector, encoder, self._personnel)
             self.watch = HazardWatch(facility, config.robot_id, utc_offset_h=config.utc_offset_h)
         state_dir = Path(config.state_dir) if config.state_dir else default_state_dir(config.robot_id)
         self.thermal_watch = ThermalWatch(facility, BaselineStore(state_dir / "baselines"))
@@ -322,6 +327,8 @@ def parse_args(argv: list[str] | None = None) -> tuple[AgentConfig, argparse.Nam
     p.add_argument("--no-perception", action="store_true", help="do not run the hazard detectors")
     p.add_argument("--personnel-db", default=None, help="personnel database (SQLite) to recognise people against")
     p.add_argument("--utc-offset", type=float, default=0.0, help="plant local time minus UTC, hours")
+    p.add_argument("--yolo-onnx", default=None, metavar="PATH",
+                   help="a YOLOv8 detector exported to ONNX, instead of the project's network")
     add_transport_args(p)
     args = p.parse_args(argv)
     try:
@@ -333,12 +340,15 @@ def parse_args(argv: list[str] | None = None) -> tuple[AgentConfig, argparse.Nam
         p.error("--control-rate must be within 1..200 Hz")
     if not -14.0 <= args.utc_offset <= 14.0:
         p.error("--utc-offset must be within -14..14 hours")
+    if args.yolo_onnx is not None and not os.path.isfile(args.yolo_onnx):
+        p.error(f"--yolo-onnx {args.yolo_onnx} does not exist")
     if args.personnel_db is not None and not os.path.isfile(args.personnel_db):
         p.error(f"--personnel-db {args.personnel_db} does not exist (enrol with python -m robot_agent.memory.personnel)")
     return AgentConfig(robot_id=args.id, facility=args.facility, site=args.site, seed=args.seed,
                        sync=args.sync, control_rate=args.control_rate, locomotion=args.locomotion,
                        state_dir=args.state_dir, perception=not args.no_perception,
-                       personnel_db=args.personnel_db, utc_offset_h=args.utc_offset), args
+                       personnel_db=args.personnel_db, utc_offset_h=args.utc_offset,
+                       yolo_onnx=args.yolo_onnx), args
 
 
 def main(argv: list[str] | None = None) -> int:

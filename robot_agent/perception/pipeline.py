@@ -20,6 +20,7 @@ from robot_agent.perception.detection import DETECTION_KINDS, Detection, severit
 from robot_agent.perception.fire_smoke import FireSmokeDetector
 from robot_agent.perception.localize import localize, localize_mask
 from robot_agent.perception.reid import ReidEncoder
+from robot_agent.perception.yolo_onnx import YoloOnnxDetector
 from shared.datasets import person_crop
 from shared.messages import RgbdFrame
 
@@ -77,9 +78,14 @@ def decode_rgb(frame: RgbdFrame) -> npt.NDArray[np.uint8]:
 
 
 class Perception:
-    """Detector, re-id encoder and personnel database, run together on each frame."""
+    """Detector, re-id encoder and personnel database, run together on each frame.
 
-    def __init__(self, detector: FireSmokeDetector, encoder: ReidEncoder | None = None,
+    The detector is the project's segmenting `FireSmokeDetector` (masks: smoke density, and
+    positions from each detection's own pixels) or a box detector such as `YoloOnnxDetector`
+    (positions from the box's depth; no smoke density, and no people unless it has the class).
+    """
+
+    def __init__(self, detector: FireSmokeDetector | YoloOnnxDetector, encoder: ReidEncoder | None = None,
                  personnel: PersonnelDatabase | None = None, match_threshold: float = MATCH_THRESHOLD) -> None:
         if not 0.0 < match_threshold <= 1.0:
             raise ValueError(f"match threshold {match_threshold} outside (0, 1]")
@@ -95,21 +101,26 @@ class Perception:
             depth = decode_depth_mm(frame)
         except ValueError as exc:
             raise FrameError(str(exc)) from None
-        probs = self.detector.probabilities(rgb)
-        detections = self.detector.detections(probs)
+        if isinstance(self.detector, FireSmokeDetector):
+            probs: npt.NDArray[np.float32] | None = self.detector.probabilities(rgb)
+            detections = self.detector.detections(probs)
+        else:
+            probs, detections = None, self.detector.detect(rgb)
         people = [d for d in detections if d.kind == "person" and identifiable(d.box, rgb.shape[1], rgb.shape[0])]
         matches = self._identify(rgb, people)
         k = frame.intrinsics
         out = []
         for d in detections:
-            density = self.detector.smoke_density(d, probs) if d.kind == "smoke" else ""
+            density = self.detector.smoke_density(d, probs) if d.kind == "smoke" and probs is not None else ""
             out.append(Sighting(d, 0.0 if d.kind == "person" else severity(d, k.width, k.height), density,
                                 self._place(frame, d, probs, depth), matches.get(id(d))))
         return out
 
-    def _place(self, frame: RgbdFrame, d: Detection, probs: npt.NDArray[np.float32],
+    def _place(self, frame: RgbdFrame, d: Detection, probs: npt.NDArray[np.float32] | None,
                depth: npt.NDArray[np.uint16]) -> tuple[float, float, float] | None:
         """From the detection's own pixels where they have depth, else from its box."""
+        if probs is None or not isinstance(self.detector, FireSmokeDetector):
+            return localize(frame, d.box, depth)
         u0, v0, u1, v1 = d.box
         mask = np.zeros(depth.shape, dtype=bool)
         channel = DETECTION_KINDS.index(d.kind)

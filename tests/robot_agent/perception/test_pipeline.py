@@ -99,3 +99,20 @@ def test_only_people_tall_enough_and_whole_in_view_are_identified() -> None:
     assert not identifiable((50, 20, 65, 40), 160, 120)   # 21 px tall: too far
     assert not identifiable((0, 20, 15, 60), 160, 120)    # cut by the left edge
     assert not identifiable((50, 0, 65, 60), 160, 120)    # head out of the frame
+
+
+def test_a_users_yolo_detector_drops_in(frames, tmp_path) -> None:
+    from robot_agent.perception.yolo_onnx import YoloOnnxDetector
+    from tests.robot_agent.perception.test_yolo_onnx import FIRE, _candidates, _save_model
+
+    i, fire = next((i, f) for i, lab in enumerate(frames.labels) for f in lab["instances"]
+                   if f["kind"] == "fire" and f["pixels"] >= 150)
+    u0, v0, u1, v1 = fire["box"]  # 160 x 120 letterboxed into 320 x 320: scale 2, 40 px bars
+    model = _save_model(tmp_path, _candidates([((u0 + u1) + 0.0, (v0 + v1) + 40.0, 2.0 * (u1 - u0), 2.0 * (v1 - v0),
+                                                FIRE, 0.9)]), names="{0: 'smoke', 1: 'fire'}")
+    sightings = Perception(YoloOnnxDetector(model)).rgbd(
+        rgbd_frame(frames.labels[i], frames.arrays["rgb"][i], frames.arrays["depth"][i]))
+    [s] = sightings
+    assert s.kind == "fire" and box_iou(s.detection.box, tuple(fire["box"])) > 0.8
+    assert s.severity > 0 and s.density == "" and s.match is None
+    assert s.world is not None and np.hypot(s.world[0] - fire["world"][0], s.world[1] - fire["world"][1]) < 1.5
