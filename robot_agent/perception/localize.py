@@ -87,6 +87,19 @@ def localize(frame: RgbdFrame, box: tuple[int, int, int, int], depth_mm: npt.NDA
     return back_project(frame, (u0 + u1) / 2.0, (v0 + v1) / 2.0, z)
 
 
+def mask_points(frame: RgbdFrame, mask: npt.NDArray[np.bool_], depth_mm: npt.NDArray[np.uint16]
+                ) -> npt.NDArray[np.float64]:
+    """(N, 3) facility-frame points of the mask's pixels that have a depth return."""
+    if mask.shape != depth_mm.shape:
+        raise ValueError(f"mask {mask.shape} and depth {depth_mm.shape} differ in size")
+    vs, us = np.nonzero(mask & (depth_mm > 0))
+    z = depth_mm[vs, us].astype(np.float64) / 1000.0
+    k = frame.intrinsics
+    camera = np.stack([(us - k.cx) / k.fx * z, (vs - k.cy) / k.fy * z, z], axis=1)
+    rotation = np.asarray(frame.camera_rotation, dtype=np.float64).reshape(3, 3)
+    return camera @ rotation.T + np.asarray(frame.camera_position, dtype=np.float64)
+
+
 def localize_mask(frame: RgbdFrame, mask: npt.NDArray[np.bool_], depth_mm: npt.NDArray[np.uint16], *,
                   min_returns: int = 3) -> tuple[float, float, float] | None:
     """Facility-frame centre of the object a pixel mask covers, None without depth returns on it.

@@ -18,7 +18,7 @@ from robot_agent.memory.personnel import Match, PersonnelDatabase
 from robot_agent.perception.depth import decode_depth_mm
 from robot_agent.perception.detection import DETECTION_KINDS, Detection, severity
 from robot_agent.perception.fire_smoke import FireSmokeDetector
-from robot_agent.perception.localize import localize, localize_mask
+from robot_agent.perception.localize import localize, localize_mask, mask_points
 from robot_agent.perception.reid import ReidEncoder
 from robot_agent.perception.yolo_onnx import YoloOnnxDetector
 from shared.datasets import person_crop
@@ -26,6 +26,11 @@ from shared.messages import RgbdFrame
 
 MATCH_THRESHOLD = 0.7
 """The paper's re-identification threshold on cosine similarity."""
+MIN_FLAME_HEIGHT_M = 0.12
+"""A flame stands up from what burns: a "fire" whose pixels all lie within this of the floor
+(90th percentile of their heights) is a floor marking or a reflection, not a fire. Fires on
+the validation seeds reach 0.26 m and more; the orange door marking of the default plant's
+electrical room, seen at a grazing angle, 0.03 m."""
 MIN_IDENTIFY_PX = 24
 """A person shorter than this in the image (beyond ~8 m at 160 x 120) is too few pixels to
 re-identify: seen, tracked, but neither known nor unknown until the robot is nearer. So is a
@@ -108,6 +113,8 @@ class Perception:
             probs, detections = None, self.detector.detect(rgb)
         people = [d for d in detections if d.kind == "person" and identifiable(d.box, rgb.shape[1], rgb.shape[0])]
         matches = self._identify(rgb, people)
+        if probs is not None:  # the segmenting backend's masks tell how high a flame stands
+            detections = [d for d in detections if d.kind != "fire" or self._stands_up(frame, d, probs, depth)]
         k = frame.intrinsics
         out = []
         for d in detections:
@@ -119,13 +126,23 @@ class Perception:
     def _place(self, frame: RgbdFrame, d: Detection, probs: npt.NDArray[np.float32] | None,
                depth: npt.NDArray[np.uint16]) -> tuple[float, float, float] | None:
         """From the detection's own pixels where they have depth, else from its box."""
-        if probs is None or not isinstance(self.detector, FireSmokeDetector):
+        if probs is None:
             return localize(frame, d.box, depth)
+        return localize_mask(frame, self._mask(d, probs, depth.shape), depth) or localize(frame, d.box, depth)
+
+    def _stands_up(self, frame: RgbdFrame, d: Detection, probs: npt.NDArray[np.float32],
+                   depth: npt.NDArray[np.uint16]) -> bool:
+        """False for a fire flat on the floor (MIN_FLAME_HEIGHT_M); True where depth cannot tell."""
+        points = mask_points(frame, self._mask(d, probs, depth.shape), depth)
+        return len(points) < 3 or float(np.percentile(points[:, 2], 90)) >= MIN_FLAME_HEIGHT_M
+
+    def _mask(self, d: Detection, probs: npt.NDArray[np.float32], shape: tuple[int, ...]) -> npt.NDArray[np.bool_]:
+        """The detection's pixels: its class map above threshold, inside its box."""
         u0, v0, u1, v1 = d.box
-        mask = np.zeros(depth.shape, dtype=bool)
+        mask = np.zeros(shape, dtype=bool)
         channel = DETECTION_KINDS.index(d.kind)
         mask[v0:v1 + 1, u0:u1 + 1] = probs[channel, v0:v1 + 1, u0:u1 + 1] > self.detector.config.thresholds[d.kind]
-        return localize_mask(frame, mask, depth) or localize(frame, d.box, depth)
+        return mask
 
     def _identify(self, rgb: npt.NDArray[np.uint8], people: list[Detection]) -> dict[int, Match]:
         if not people or self.encoder is None:

@@ -116,3 +116,22 @@ def test_a_users_yolo_detector_drops_in(frames, tmp_path) -> None:
     assert s.kind == "fire" and box_iou(s.detection.box, tuple(fire["box"])) > 0.8
     assert s.severity > 0 and s.density == "" and s.match is None
     assert s.world is not None and np.hypot(s.world[0] - fire["world"][0], s.world[1] - fire["world"][1]) < 1.5
+
+
+def test_a_fire_lying_flat_on_the_floor_is_a_marking_not_a_fire(perception, frames) -> None:
+    """The same rendered flame, once as it is and once with its depth moved onto the floor
+    plane (what an orange floor marking gives): only the first is a fire."""
+    i, fire = next((i, f) for i, lab in enumerate(frames.labels) for f in lab["instances"]
+                   if f["kind"] == "fire" and f["pixels"] >= 150)
+    label, rgb, depth = frames.labels[i], frames.arrays["rgb"][i], frames.arrays["depth"][i].copy()
+    assert any(s.kind == "fire" for s in perception.rgbd(rgbd_frame(label, rgb, depth)))
+    k = label["intrinsics"]
+    rot = np.asarray(label["camera_rotation"]).reshape(3, 3)
+    cam_z = label["camera_position"][2]
+    u0, v0, u1, v1 = fire["box"]
+    v, u = np.mgrid[v0:v1 + 1, u0:u1 + 1]
+    rays = np.stack([(u - k["cx"]) / k["fx"], (v - k["cy"]) / k["fy"], np.ones(u.shape)], axis=-1) @ rot.T
+    down = rays[..., 2] < -1e-3
+    depth[v0:v1 + 1, u0:u1 + 1] = np.where(down, np.clip(cam_z / -np.where(down, rays[..., 2], -1) * 1000, 0, 65535), 0)
+    flat = perception.rgbd(rgbd_frame(label, rgb, depth.astype(np.uint16)))
+    assert not any(s.kind == "fire" and box_iou(s.detection.box, tuple(fire["box"])) > 0.3 for s in flat)
