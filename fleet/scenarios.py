@@ -1,7 +1,8 @@
 """Seeded hazard schedules: which hazard, where and when, for `fleet.sim --scenario NAME`.
 
   fire      one fire at a powered machine early in the run (a few seconds in), two workers
-  thermal   the paper's stuck thermal-oil valve (15 % against 65 %) a few seconds in, two workers
+  thermal   the paper's stuck thermal-oil valve (15 % against 65 %) 2.5 to 3.5 minutes in, after
+            the robots' first round (their first looks at the pipes are the baselines), two workers
   intruder  an intruder walks into a restricted zone, two workers
   mixed     all three, staggered over the first two minutes
   patrol    (default) three workers, and now and then (every ~5 min on average) a fire, a
@@ -182,7 +183,7 @@ def make_scenario(name: str, facility: Facility, seed: int, horizon: float = 720
     if name == "fire":
         fires.append(_fire(facility, rng, 0, float(rng.uniform(1.0, 5.0))))
     elif name == "thermal":
-        add_valve(float(rng.uniform(1.0, 5.0)))
+        add_valve(float(rng.uniform(150.0, 210.0)))
     elif name == "intruder":
         add_intruder(float(rng.uniform(2.0, 10.0)))
     elif name == "mixed":
