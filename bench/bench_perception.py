@@ -89,7 +89,7 @@ def main() -> int:
             stages["components"].append(_ms(t))
             t = time.perf_counter()
             for d in dets:
-                perception._place(frame, d, probs, depth)
+                perception._place(frame, d, perception._mask(d, probs, depth.shape), depth)
             stages["localise"].append(_ms(t))
             t = time.perf_counter()
             people = [d for d in dets if d.kind == "person" and identifiable(d.box, rgb.shape[1], rgb.shape[0])]

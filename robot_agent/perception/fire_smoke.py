@@ -18,9 +18,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 import numpy.typing as npt
-import onnxruntime as ort
 
 from robot_agent.perception.detection import Detection
+from robot_agent.perception.onnx_model import load_session
 
 DEFAULT_WEIGHTS = Path(__file__).parent / "weights" / "fire_smoke.onnx"
 CLASSES = ("fire", "smoke", "person")
@@ -77,15 +77,7 @@ class FireSmokeDetector:
 
     def __init__(self, weights: str | os.PathLike = DEFAULT_WEIGHTS, config: DetectorConfig | None = None) -> None:
         path = Path(weights)
-        if not path.is_file():
-            raise FileNotFoundError(f"detector weights {path} not found")
-        options = ort.SessionOptions()
-        options.intra_op_num_threads = 1
-        options.inter_op_num_threads = 1
-        try:
-            self._session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
-        except Exception as exc:  # noqa: BLE001 (onnxruntime raises its own untyped errors for a bad file)
-            raise ValueError(f"{path} is not a loadable ONNX model: {exc}") from None
+        self._session = load_session(path, "detector weights")
         inputs, outputs = self._session.get_inputs(), self._session.get_outputs()
         if len(inputs) != 1 or len(outputs) != 1:
             raise ValueError(f"{path}: expected one input and one output, got {len(inputs)} and {len(outputs)}")

@@ -72,6 +72,12 @@ def identifiable(box: tuple[int, int, int, int], width: int, height: int) -> boo
     return v1 - v0 + 1 >= MIN_IDENTIFY_PX and u0 > 0 and v0 > 0 and u1 < width - 1 and v1 < height - 1
 
 
+def _stands_up(frame: RgbdFrame, mask: npt.NDArray[np.bool_], depth: npt.NDArray[np.uint16]) -> bool:
+    """False for a fire flat on the floor (MIN_FLAME_HEIGHT_M); True where depth cannot tell."""
+    points = mask_points(frame, mask, depth)
+    return len(points) < 3 or float(np.percentile(points[:, 2], 90)) >= MIN_FLAME_HEIGHT_M
+
+
 def decode_rgb(frame: RgbdFrame) -> npt.NDArray[np.uint8]:
     """The frame's colour image as (H, W, 3) uint8 RGB; FrameError if it does not decode to size."""
     buf = np.frombuffer(frame.rgb_jpeg, dtype=np.uint8)
@@ -113,28 +119,23 @@ class Perception:
             probs, detections = None, self.detector.detect(rgb)
         people = [d for d in detections if d.kind == "person" and identifiable(d.box, rgb.shape[1], rgb.shape[0])]
         matches = self._identify(rgb, people)
-        if probs is not None:  # the segmenting backend's masks tell how high a flame stands
-            detections = [d for d in detections if d.kind != "fire" or self._stands_up(frame, d, probs, depth)]
         k = frame.intrinsics
         out = []
         for d in detections:
+            # The segmenting backend's masks place a detection by its own pixels and tell how high a flame stands.
+            mask = None if probs is None else self._mask(d, probs, depth.shape)
+            if d.kind == "fire" and mask is not None and not _stands_up(frame, mask, depth):
+                continue
             density = self.detector.smoke_density(d, probs) if d.kind == "smoke" and probs is not None else ""
             out.append(Sighting(d, 0.0 if d.kind == "person" else severity(d, k.width, k.height), density,
-                                self._place(frame, d, probs, depth), matches.get(id(d))))
+                                self._place(frame, d, mask, depth), matches.get(id(d))))
         return out
 
-    def _place(self, frame: RgbdFrame, d: Detection, probs: npt.NDArray[np.float32] | None,
+    @staticmethod
+    def _place(frame: RgbdFrame, d: Detection, mask: npt.NDArray[np.bool_] | None,
                depth: npt.NDArray[np.uint16]) -> tuple[float, float, float] | None:
         """From the detection's own pixels where they have depth, else from its box."""
-        if probs is None:
-            return localize(frame, d.box, depth)
-        return localize_mask(frame, self._mask(d, probs, depth.shape), depth) or localize(frame, d.box, depth)
-
-    def _stands_up(self, frame: RgbdFrame, d: Detection, probs: npt.NDArray[np.float32],
-                   depth: npt.NDArray[np.uint16]) -> bool:
-        """False for a fire flat on the floor (MIN_FLAME_HEIGHT_M); True where depth cannot tell."""
-        points = mask_points(frame, self._mask(d, probs, depth.shape), depth)
-        return len(points) < 3 or float(np.percentile(points[:, 2], 90)) >= MIN_FLAME_HEIGHT_M
+        return (localize_mask(frame, mask, depth) if mask is not None else None) or localize(frame, d.box, depth)
 
     def _mask(self, d: Detection, probs: npt.NDArray[np.float32], shape: tuple[int, ...]) -> npt.NDArray[np.bool_]:
         """The detection's pixels: its class map above threshold, inside its box."""

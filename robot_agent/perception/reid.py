@@ -14,8 +14,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 import numpy.typing as npt
-import onnxruntime as ort
 
+from robot_agent.perception.onnx_model import load_session
 from shared.datasets import CROP_H, CROP_W
 
 EMBEDDING_DIM = 512
@@ -28,13 +28,8 @@ class ReidEncoder:
     """Embeds RGB person crops with an ONNX re-identification network."""
 
     def __init__(self, weights: str | os.PathLike = DEFAULT_WEIGHTS) -> None:
-        if not Path(weights).is_file():
-            raise FileNotFoundError(f"re-id weights {weights} not found (train them with "
-                                    "python -m robot_agent.perception.train_reid)")
-        options = ort.SessionOptions()
-        options.intra_op_num_threads = 1
-        options.inter_op_num_threads = 1
-        self._session = ort.InferenceSession(str(weights), options, providers=["CPUExecutionProvider"])
+        self._session = load_session(weights, "re-id weights",
+                                     " (train them with python -m robot_agent.perception.train_reid)")
         self._output = self._session.get_outputs()[0].name
         dim = self._session.get_outputs()[0].shape[-1]
         if dim != EMBEDDING_DIM:

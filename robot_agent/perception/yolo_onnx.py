@@ -28,6 +28,7 @@ import numpy.typing as npt
 import onnxruntime as ort
 
 from robot_agent.perception.detection import DETECTION_KINDS, Detection
+from robot_agent.perception.onnx_model import load_session
 
 DFIRE_CLASSES = ("smoke", "fire")
 """D-Fire's YOLO label ids: smoke 0, fire 1."""
@@ -126,15 +127,7 @@ class YoloOnnxDetector:
             raise ValueError(f"conf {conf} and iou {iou} must be within 0..1")
         self.conf, self.iou = float(conf), float(iou)
         file = Path(path)
-        if not file.is_file():
-            raise FileNotFoundError(f"YOLO model {file} not found")
-        options = ort.SessionOptions()
-        options.intra_op_num_threads = 1
-        options.inter_op_num_threads = 1
-        try:
-            self._session = ort.InferenceSession(str(file), options, providers=["CPUExecutionProvider"])
-        except Exception as exc:  # noqa: BLE001 - onnxruntime raises its own untyped errors for a bad file
-            raise YoloModelError(f"{file} is not a loadable ONNX model: {exc}") from None
+        self._session = load_session(file, "YOLO model", error=YoloModelError)
         self.input_size, nc = self._validate_layout(file)
         if class_map is None:
             class_map = _metadata_names(self._session)
