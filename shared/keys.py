@@ -50,6 +50,30 @@ class Keys:
     def checkpoint(self, robot_id: str = "*") -> str:
         return self._robot_or_wild(robot_id, "checkpoint")
 
+    def trace(self, robot_id: str = "*") -> str:
+        """The robot's ReAct steps (TraceStep)."""
+        return self._robot_or_wild(robot_id, "trace")
+
+    def intruder(self, robot_id: str = "*") -> str:
+        return self._robot_or_wild(robot_id, "intruder")
+
+    def speech(self, robot_id: str = "*") -> str:
+        return self._robot_or_wild(robot_id, "speech")
+
+    @property
+    def bms_request(self) -> str:
+        """Queryable of the building-management system (BmsRequest -> BmsReply)."""
+        return f"{self.prefix}/bms/request"
+
+    @property
+    def bms_state(self) -> str:
+        return f"{self.prefix}/bms/state"
+
+    def notify(self, channel: str = "*") -> str:
+        if channel != "*":
+            check_id(channel, "channel")
+        return f"{self.prefix}/notify/{channel}"
+
     def alive(self, robot_id: str = "*") -> str:
         """Liveliness token of a robot agent."""
         return self._robot_or_wild(robot_id, "alive")

@@ -425,3 +425,234 @@ class IncidentUpdate:
             raise ValueError(f"hazard {self.hazard!r} not one of {HAZARDS}")
         if self.status not in INCIDENT_STATUSES:
             raise ValueError(f"status {self.status!r} is not an incident status")
+
+
+BMS_ACTIONS = ("valve_setpoint", "valve_reset", "suppress", "isolate_power", "restore_power", "status")
+"""What a BMS request may ask; `target` is a valve, suppression system or circuit id."""
+MAX_TEXT = 2048
+
+
+@message
+class BmsRequest:
+    """A request to the plant's building-management system (a query on `bms/request`).
+
+    Attributes:
+        request_id: unique per sender (e.g. "{sender}-{sequence}"); the BMS answers a repeated
+            id with its first reply and never acts twice on it.
+        sender: the robot or operator id the request is signed for.
+        action: one of BMS_ACTIONS.
+        target: valve id (valve_*), suppression system id (suppress), circuit id
+            (isolate_power, restore_power); "" for status.
+        value: valve setpoint 0..1 for valve_setpoint, else 0.
+        stamp: fleet time when sent; the BMS rejects requests too far from its own clock.
+        signature: HMAC-SHA256, hex, over the other fields with the sender's key
+            (`shared.signing`).
+    """
+
+    request_id: str
+    sender: str
+    action: str = bounded(max_len=16)
+    target: str = bounded("", max_len=48)
+    value: float = bounded(0.0, lo=0.0, hi=1.0)
+    stamp: float = bounded(0.0, lo=0.0)
+    signature: str = bounded("", max_len=64)
+
+    def __post_init__(self) -> None:
+        check_id(self.request_id, "request_id")
+        check_id(self.sender, "sender")
+        if self.action not in BMS_ACTIONS:
+            raise ValueError(f"action {self.action!r} not one of {BMS_ACTIONS}")
+        if self.target:
+            check_id(self.target, "target")
+
+
+@message
+class ValveState:
+    """One valve as the BMS sees it.
+
+    Attributes:
+        valve_id: the valve.
+        setpoint: commanded opening, 0..1.
+        opening: measured opening, 0..1 (below the setpoint while stuck).
+        responding: False while the actuator ignores commands (a fault the scenario sets).
+    """
+
+    valve_id: str
+    setpoint: float = bounded(lo=0.0, hi=1.0)
+    opening: float = bounded(lo=0.0, hi=1.0)
+    responding: bool = True
+
+
+@message
+class SuppressionState:
+    """One fire suppression system.
+
+    Attributes:
+        system_id: the system.
+        zone: the zone it covers.
+        online: False while it cannot discharge (maintenance, a fault the scenario sets).
+        discharged: it has discharged in this run.
+    """
+
+    system_id: str
+    zone: str
+    online: bool = True
+    discharged: bool = False
+
+
+@message
+class CircuitState:
+    """One power circuit.
+
+    Attributes:
+        circuit_id: the circuit.
+        energized: False once isolated.
+    """
+
+    circuit_id: str
+    energized: bool = True
+
+
+@message
+class BmsState:
+    """Every actuator's state (`bms/state`, published at 1 Hz and in every reply).
+
+    Attributes:
+        stamp: fleet time of the snapshot.
+        valves, suppression, circuits: one entry per actuator of the facility.
+    """
+
+    stamp: float = bounded(0.0, lo=0.0)
+    valves: list[ValveState] = bounded(default_factory=list, max_len=1024)
+    suppression: list[SuppressionState] = bounded(default_factory=list, max_len=256)
+    circuits: list[CircuitState] = bounded(default_factory=list, max_len=256)
+
+
+@message
+class BmsReply:
+    """The BMS's answer to one BmsRequest.
+
+    Attributes:
+        request_id: the request answered.
+        ok: the action was carried out (or, for status, the state is attached).
+        error: why not, for the requester to read ("unauthenticated", "unknown valve v9",
+            "suppression sup_a offline", "valve v1 not responding", ...); "" when ok.
+        stamp: fleet time of the answer.
+        state: every actuator's state after the action.
+    """
+
+    request_id: str
+    ok: bool
+    error: str = bounded("", max_len=256)
+    stamp: float = bounded(0.0, lo=0.0)
+    state: BmsState = bounded(default_factory=BmsState)
+
+    def __post_init__(self) -> None:
+        check_id(self.request_id, "request_id")
+
+
+@message
+class TraceStep:
+    """One Thought / Action / Observation step of a robot's ReAct loop (`robot/{id}/trace`).
+
+    Attributes:
+        robot_id: the robot reasoning.
+        response_id: the response this step belongs to (the alert id that opened it).
+        step: 0, 1, ... within the response.
+        stamp: fleet time of the step.
+        reasoner: "planner", "rule" or "llm" (the one that chose this step).
+        thought: why this action, in words.
+        tool: the tool called; "" on the final step.
+        arguments: the tool's arguments, JSON.
+        observation: what the tool returned, or its error, in words.
+        elapsed_ms: time spent choosing the action, milliseconds.
+        done: the response is over.
+    """
+
+    robot_id: str
+    response_id: str
+    step: int = bounded(lo=0, hi=10_000)
+    stamp: float = bounded(lo=0.0)
+    reasoner: str = bounded(max_len=16)
+    thought: str = bounded("", max_len=MAX_TEXT)
+    tool: str = bounded("", max_len=64)
+    arguments: str = bounded("{}", max_len=MAX_TEXT)
+    observation: str = bounded("", max_len=MAX_TEXT)
+    elapsed_ms: float = bounded(0.0, lo=0.0)
+    done: bool = False
+
+    def __post_init__(self) -> None:
+        check_id(self.robot_id, "robot_id")
+        check_id(self.response_id, "response_id")
+
+
+NOTIFY_CHANNELS = ("security", "emergency_services", "operators", "maintenance")
+
+
+@message
+class Notification:
+    """A robot asks the control center to call people (`notify/{channel}`).
+
+    Attributes:
+        robot_id: the robot asking.
+        channel: one of NOTIFY_CHANNELS.
+        alert_id: the alert it is about.
+        stamp: fleet time.
+        text: the message for the people called.
+    """
+
+    robot_id: str
+    channel: str = bounded(max_len=24)
+    alert_id: str
+    stamp: float = bounded(lo=0.0)
+    text: str = bounded("", max_len=MAX_TEXT)
+
+    def __post_init__(self) -> None:
+        check_id(self.robot_id, "robot_id")
+        check_id(self.alert_id, "alert_id")
+        if self.channel not in NOTIFY_CHANNELS:
+            raise ValueError(f"channel {self.channel!r} not one of {NOTIFY_CHANNELS}")
+
+
+@message
+class IntruderSighting:
+    """A robot's current estimate of an intruder (`robot/{id}/intruder`), for the perimeter.
+
+    Attributes:
+        robot_id: the robot tracking it.
+        alert_id: the intruder's alert.
+        zone: the restricted zone it is in.
+        stamp: fleet time of the estimate.
+        position: (x, y) in the facility frame, metres.
+        velocity: (vx, vy), metres per second.
+    """
+
+    robot_id: str
+    alert_id: str
+    zone: str
+    stamp: float = bounded(lo=0.0)
+    position: tuple[float, float]
+    velocity: tuple[float, float] = (0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        check_id(self.robot_id, "robot_id")
+        check_id(self.alert_id, "alert_id")
+        check_id(self.zone, "zone")
+
+
+@message
+class Speech:
+    """What a robot says through its loudspeaker (`robot/{id}/speech`): the verbal challenge.
+
+    Attributes:
+        robot_id: the robot speaking.
+        stamp: fleet time.
+        text: the words.
+    """
+
+    robot_id: str
+    stamp: float = bounded(lo=0.0)
+    text: str = bounded(max_len=512)
+
+    def __post_init__(self) -> None:
+        check_id(self.robot_id, "robot_id")
