@@ -162,7 +162,7 @@ def _key_patterns() -> dict[str, list[str]]:
                     values = [_PARTICIPANT]
                 elif p.name == "kind":
                     values = list(_sensor_kinds())
-                elif p.name.endswith("_id"):  # alert_id -> {alert_id}
+                elif p.name.endswith("_id") or p.name == "channel":  # alert_id -> {alert_id}
                     values = [f"PH{p.name.replace('_', '').upper()}XX"]
                     placeholders[values[0]] = f"{{{p.name}}}"
                 else:
