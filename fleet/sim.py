@@ -40,6 +40,7 @@ from fleet.locomotion import LOCOMOTION_BACKENDS, make_locomotion
 from fleet.scenarios import SCENARIOS, make_scenario
 from fleet.sensors import CameraConfig, RgbdCamera, odometry
 from fleet.thermal import SegmentationCamera, ThermalCamera, ThermalConfig
+from fleet.truth import TruthLog
 from fleet.world import MAX_ROBOTS, build_world
 from shared.clock import TickBarrier
 from shared.codec import encode
@@ -114,6 +115,8 @@ class SimConfig:
     """Fleet seconds after which a robot's last VelocityCommand counts as zero."""
     status_period: float = 1.0
     """Simulated seconds between SimStatus messages."""
+    truth: str | None = None
+    """Write the ground-truth event log (fleet/truth.py) to this JSONL file; None: none."""
 
     @property
     def robot_ids(self) -> list[str]:
@@ -185,6 +188,8 @@ class Simulator:
         """Fleet time of tick 0: 0 under --sync, the Unix start time in real time."""
         self._lock = threading.Condition()
         self._commands: dict[str, tuple[VelocityCommand, float]] = {}
+        self.truth: TruthLog | None = None
+        """Observes the hazards after every tick when set."""
 
     @property
     def robot_ids(self) -> tuple[str, ...]:
@@ -301,6 +306,13 @@ class Simulator:
         self.tick += 1
         self.hazards.update(self.data, self.sim_time)
         mujoco.mj_kinematics(self.world.model, self.data)  # hazard bodies moved
+        self.observe_truth()
+
+    def observe_truth(self) -> None:
+        """Log this tick's hazard changes to the truth log, if one is open."""
+        if self.truth is not None:
+            states = {rid: self.locomotion.state(rid) for rid in self.robot_ids}
+            self.truth.observe(self.sim_time, self.hazards, {rid: (s.x, s.y) for rid, s in states.items()})
 
     def stats(self) -> list[RobotSimStats]:
         """Ground-truth per-robot counters."""
@@ -407,6 +419,13 @@ def run(config: SimConfig, transport: TransportConfig, stop: threading.Event) ->
     keys = Keys(config.site)
     sim = Simulator(config, facility)
     try:
+        if config.truth is not None:
+            try:
+                sim.truth = TruthLog.open(Path(config.truth), facility, config.scenario, config.seed,
+                                          list(sim.robot_ids))
+            except OSError as exc:
+                raise RuntimeError(f"--truth {config.truth}: {exc.strerror}") from None
+            sim.observe_truth()
         with open_session(transport) as session:
             node = SimNode(sim, session, keys, lossless=config.sync)
             barrier = TickBarrier(session, keys) if config.sync else None
@@ -432,6 +451,8 @@ def run(config: SimConfig, transport: TransportConfig, stop: threading.Event) ->
                     barrier.close()
                 node.close()
     finally:
+        if sim.truth is not None:
+            sim.truth.close(sim.sim_time)
         sim.close()
     return 0
 
@@ -540,6 +561,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--locomotion", choices=LOCOMOTION_BACKENDS, default="kinematic")
     p.add_argument("--g1-model", default=None, metavar="PATH",
                    help="a G1 MJCF file (default: the project's fleet/assets/g1.xml)")
+    p.add_argument("--truth", default=None, metavar="PATH.jsonl",
+                   help="write the ground-truth event log here (for scoring; fleet/truth.py)")
     add_transport_args(p)
     return p
 
@@ -579,6 +602,8 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[SimConfig, TransportC
         p.error(f"--jpeg-quality must be 1..100, got {a.jpeg_quality}")
     if a.g1_model is not None and not Path(a.g1_model).is_file():
         p.error(f"--g1-model {a.g1_model}: no such file")
+    if a.truth is not None and not Path(a.truth).resolve().parent.is_dir():
+        p.error(f"--truth {a.truth}: no such folder")
     try:
         load_facility(a.facility)
     except FacilityError as exc:
@@ -593,7 +618,7 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[SimConfig, TransportC
         control_rate=a.control_rate, camera_rate=a.camera_rate, cameras=not a.no_cameras,
         camera=CameraConfig(width=a.camera_width, height=a.camera_height, jpeg_quality=a.jpeg_quality),
         locomotion=a.locomotion, g1_model=a.g1_model, thermal=not a.no_thermal,
-        thermal_rate=a.thermal_rate, scenario=a.scenario)
+        thermal_rate=a.thermal_rate, scenario=a.scenario, truth=a.truth)
     return config, transport
 
 
