@@ -40,7 +40,7 @@ import numpy.typing as npt
 from tqdm import tqdm
 
 from fleet.hazards.fire import STAGE_NAMES
-from fleet.hazards.groundtruth import GroundTruth
+from fleet.hazards.groundtruth import GroundTruth, Instance
 from fleet.hazards.manager import Hazards
 from fleet.hazards.people import Appearance, FloorGrid, PersonSpec
 from fleet.scenarios import ROSTER, intruder_appearance
@@ -54,6 +54,10 @@ ROBOT_CLEARANCE = 0.45
 """Metres from any obstacle a placed robot's base axis keeps (its body fits)."""
 MIN_LABEL_PIXELS = 20
 """Instances seen by fewer pixels keep their mask bits but get no label."""
+SMOKE_VISIBLE_DELTA = 8
+"""A smoke pixel is labelled smoke where the smoke changes some colour channel of the image
+by at least this much (0..255, a few JPEG quantisation steps): thin smoke, or dark smoke
+against the black ceiling, is in the plume but not in the picture."""
 HOT_SPOT_TAU_C = 15.0
 """Kelvin of true rise above which a valve's hot spot is an anomaly."""
 
@@ -157,6 +161,14 @@ class Scene:
 
     def ground_truth(self, camera: str = "rgb") -> GroundTruth:
         return self.sim.ground_truth(self.robot_id, camera)
+
+    def smoke_contrast(self) -> npt.NDArray[np.int16]:
+        """(H, W) largest change of any colour channel that the smoke makes to the head
+        camera's image (0..255): smoke against a black ceiling, or too thin, changes nothing."""
+        cam, data = self.sim.camera, self.sim.data
+        with_smoke = cam.render(data, self.robot.camera_id, smoke=True)[0].astype(np.int16)
+        without = cam.render(data, self.robot.camera_id, smoke=False)[0].astype(np.int16)
+        return np.abs(with_smoke - without).max(axis=2)
 
     def close(self) -> None:
         self.sim.close()
@@ -265,12 +277,16 @@ def _detection_sample(scene: Scene, seed: int, t: float) -> tuple[dict[str, Any]
     _place_other_robot(scene, (x, y, yaw), in_view=not positive and rng.random() < 0.3)
     rgb, depth = scene.rgbd()
     gt = scene.ground_truth()
+    contrast = scene.smoke_contrast() if any(i.kind == "smoke" for i in gt.instances) else None
     masks = np.zeros(depth.shape, dtype=np.uint8)
     instances = []
     for inst in gt.instances:
+        extent = inst.box
+        if inst.kind == "smoke":
+            inst = _visible_smoke(inst, contrast)
         masks[inst.mask] |= MASK_BITS[inst.kind]
-        if inst.pixels >= MIN_LABEL_PIXELS:
-            instances.append(_instance_label(scene, inst))
+        if inst.pixels >= MIN_LABEL_PIXELS or inst.kind == "smoke" and _box_pixels(extent) >= MIN_LABEL_PIXELS:
+            instances.append(_instance_label(scene, inst, extent))
     label = {"seed": seed, "scenario": "dataset", "t": round(t, 3), "robot_id": scene.robot_id,
              **camera_fields(gt), "hour": round(float(rng.uniform(0.0, 24.0)), 3),
              "instances": instances}
@@ -313,8 +329,25 @@ def _place_other_robot(scene: Scene, pose: tuple[float, float, float], in_view: 
             return
 
 
-def _instance_label(scene: Scene, inst: Any) -> dict[str, Any]:
+def _visible_smoke(inst: Instance, contrast: npt.NDArray[np.int16]) -> Instance:
+    """The plume's pixels that the picture shows (`SMOKE_VISIBLE_DELTA`); its box is theirs,
+    or the plume's where none is visible."""
+    mask = inst.mask & (contrast >= SMOKE_VISIBLE_DELTA)
+    vs, us = np.nonzero(mask)
+    box = (int(us.min()), int(vs.min()), int(us.max()), int(vs.max())) if len(us) else inst.box
+    return replace(inst, box=box, mask=mask)
+
+
+def _box_pixels(box: tuple[int, int, int, int]) -> int:
+    return (box[2] - box[0] + 1) * (box[3] - box[1] + 1)
+
+
+def _instance_label(scene: Scene, inst: Instance, extent: tuple[int, int, int, int]) -> dict[str, Any]:
+    """One instance's label; smoke also gets its whole plume's box (`extent`): where the plume
+    is too faint to see, a detection inside it is neither right nor wrong."""
     out: dict[str, Any] = {"kind": inst.kind, "id": inst.hazard_id, "box": list(inst.box), "pixels": inst.pixels}
+    if inst.kind == "smoke":
+        out["extent"] = list(extent)
     if inst.kind == "person":
         p = scene.hazards.people[inst.hazard_id]
         out["world"] = [round(p.x, 3), round(p.y, 3), round(p.spec.appearance.height / 2, 3)]

@@ -4,10 +4,12 @@ Matching rules, per hazard type (the paper's table: fire, smoke, thermal anomaly
 
 * fire, smoke: instance level. A true instance needs `MIN_PIXELS` visible pixels; smaller
   ones are "ignore" regions, and a prediction on one counts neither way (as COCO's crowd
-  boxes). A prediction is a true positive when it overlaps a true instance of its kind with
-  IoU >= `IOU_MATCH`, or lies mostly inside one (intersection over its own area >=
-  `INSIDE_MATCH`): a flame seen as two boxes is one hazard found, not a false alarm. A true
-  instance is recalled when some true-positive prediction matches it.
+  boxes). So is a smoke plume's `extent` beyond its visible pixels (thin smoke, dark smoke on
+  the black ceiling: in the plume, not in the picture). A prediction is a true positive when
+  it overlaps a true instance of its kind with IoU >= `IOU_MATCH`, or lies mostly inside one
+  (intersection over its own area >= `INSIDE_MATCH`): a flame seen as two boxes is one hazard
+  found, not a false alarm. A true instance is recalled when some true-positive prediction
+  matches it.
 * intruder: a person the personnel database does not know. True instances are the visible
   unauthorised people at least `MIN_PERSON_HEIGHT_PX` tall and whole in the frame (smaller
   people, ~8 m away at 160 x 120, and people cut by the frame's edge are too little of a
@@ -147,7 +149,8 @@ def score_detection(labels: list[dict], predictions: list[dict]) -> dict[str, Co
 def _score_instances(c: Counts, truths: list[dict], preds: list[tuple[float, Box, Any]]) -> None:
     kept = [t for t in truths if t["pixels"] >= MIN_PIXELS]
     real = [_box(t["box"]) for t in kept]
-    ignored = [_box(t["box"]) for t in truths if t["pixels"] < MIN_PIXELS]
+    ignored = ([_box(t["box"]) for t in truths if t["pixels"] < MIN_PIXELS]
+               + [_box(t["extent"]) for t in truths if "extent" in t])
     c.positives += len(real)
     found = [False] * len(real)
     for conf, box, world in preds:

@@ -24,6 +24,7 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
+from fleet.hazards.render import SMOKE_GROUP
 from fleet.locomotion import BaseState
 from fleet.world import RobotIndex
 from shared.messages import CameraIntrinsics, Odometry, Pose2D, RgbdFrame, Twist2D
@@ -122,16 +123,17 @@ class RgbdCamera:
         model.vis.global_.offheight = max(model.vis.global_.offheight, self.config.height)
         self._renderer = mujoco.Renderer(model, self.config.height, self.config.width)
         self._option = mujoco.MjvOption()
-        self._option.geomgroup[4] = 1  # smoke (fleet/hazards/render.py SMOKE_GROUP) shows in colour
 
-    def render(self, data: mujoco.MjData, camera_id: int) -> tuple[
+    def render(self, data: mujoco.MjData, camera_id: int, smoke: bool = True) -> tuple[
             npt.NDArray[np.uint8], npt.NDArray[np.float32]]:
         """Colour (H, W, 3) uint8 and depth (H, W) float32 metres along the optical axis.
 
-        Needs current kinematics in `data` (mj_kinematics); runs mj_camlight itself.
+        Needs current kinematics in `data` (mj_kinematics); runs mj_camlight itself. `smoke`
+        False leaves the smoke puffs out (labelling: which pixels smoke visibly changes).
         """
         mujoco.mj_camlight(self._model, data)
         r = self._renderer
+        self._option.geomgroup[SMOKE_GROUP] = 1 if smoke else 0
         r.update_scene(data, camera=camera_id, scene_option=self._option)
         rgb = r.render()
         r.enable_depth_rendering()

@@ -31,10 +31,13 @@ MIN_FLAME_HEIGHT_M = 0.12
 (90th percentile of their heights) is a floor marking or a reflection, not a fire. Fires on
 the validation seeds reach 0.26 m and more; the orange door marking of the default plant's
 electrical room, seen at a grazing angle, 0.03 m."""
-MIN_IDENTIFY_PX = 24
+MIN_IDENTIFY_PX = 22
 """A person shorter than this in the image (beyond ~8 m at 160 x 120) is too few pixels to
 re-identify: seen, tracked, but neither known nor unknown until the robot is nearer. So is a
 person cut by the frame's edge (half a helmet, half a vest): until the robot sees all of them."""
+HEAD_ROOM = 0.15
+"""Re-id also looks at each person's box raised by this share of its height (`_with_head_room`)
+and keeps the better match."""
 
 
 class FrameError(ValueError):
@@ -64,6 +67,13 @@ class Sighting:
     @property
     def unknown_person(self) -> bool:
         return self.match is not None and self.match.person_id is None
+
+
+def _with_head_room(box: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
+    """The box raised by HEAD_ROOM of its height: the detector's person masks often stop
+    below a helmet, and a crop without the helmet loses the worker's strongest cue."""
+    u0, v0, u1, v1 = box
+    return u0, max(0, v0 - round(HEAD_ROOM * (v1 - v0 + 1))), u1, v1
 
 
 def identifiable(box: tuple[int, int, int, int], width: int, height: int) -> bool:
@@ -148,7 +158,9 @@ class Perception:
     def _identify(self, rgb: npt.NDArray[np.uint8], people: list[Detection]) -> dict[int, Match]:
         if not people or self.encoder is None:
             return {}
-        embeddings = self.encoder.embed([person_crop(rgb, d.box) for d in people])
         if self.personnel is None:
             return {id(d): Match(None, 0.0, None) for d in people}
-        return {id(d): self.personnel.match(e, self.match_threshold) for d, e in zip(people, embeddings)}
+        crops = [person_crop(rgb, box) for d in people for box in (d.box, _with_head_room(d.box))]
+        embeddings = self.encoder.embed(crops)
+        matches = [self.personnel.match(e, self.match_threshold) for e in embeddings]
+        return {id(d): max(matches[2 * i: 2 * i + 2], key=lambda m: m.similarity) for i, d in enumerate(people)}

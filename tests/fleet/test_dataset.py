@@ -12,6 +12,8 @@ import numpy as np
 import pytest
 
 from fleet.dataset import (
+    SMOKE_VISIBLE_DELTA,
+    _visible_smoke,
     main,
     parse_seeds,
     render_detection,
@@ -20,6 +22,7 @@ from fleet.dataset import (
     split_samples,
     workwear_pair,
 )
+from fleet.hazards.groundtruth import Instance
 from fleet.locomotion import make_locomotion
 from fleet.world import build_world
 from shared.datasets import CROP_H, CROP_W, MASK_BITS, Dataset
@@ -47,7 +50,12 @@ def test_detection_arrays_and_labels_agree_with_masks(detection: Dataset) -> Non
             assert 0 <= u0 <= u1 < 160 and 0 <= v0 <= v1 < 120
             bits = (mask[v0:v1 + 1, u0:u1 + 1] & MASK_BITS[inst["kind"]]) != 0
             # Same-kind instances may overlap in the box; never fewer bits than pixels.
-            assert inst["pixels"] >= 20 and bits.sum() >= inst["pixels"]
+            assert bits.sum() >= inst["pixels"]
+            if inst["kind"] == "smoke":  # its visible pixels lie in its plume's extent
+                e0, f0, e1, f1 = inst["extent"]
+                assert e0 <= u0 and f0 <= v0 and u1 <= e1 and v1 <= f1
+            else:
+                assert inst["pixels"] >= 20
             assert len(inst["world"]) == 3
             if inst["kind"] == "person":
                 assert {"identity", "role", "authorized", "zone"} <= inst.keys()
@@ -59,6 +67,19 @@ def test_detection_arrays_and_labels_agree_with_masks(detection: Dataset) -> Non
                 assert (mask & bit).any()
     assert kinds, "no instance labelled in 12 samples"
     assert "python -m fleet.dataset detection" in detection.manifest["command"]
+
+
+def test_smoke_is_labelled_where_it_changes_the_picture() -> None:
+    mask = np.zeros((4, 6), dtype=bool)
+    mask[1:3, 1:5] = True
+    plume = Instance("smoke", "fire_0", (1, 1, 4, 2), mask)
+    contrast = np.zeros((4, 6), dtype=np.int16)
+    contrast[2, 3:5] = SMOKE_VISIBLE_DELTA      # the plume's lower right shows
+    contrast[0, 0] = 200                         # a change outside the plume is not smoke
+    seen = _visible_smoke(plume, contrast)
+    assert seen.pixels == 2 and seen.box == (3, 2, 4, 2)
+    hidden = _visible_smoke(plume, np.zeros((4, 6), dtype=np.int16))
+    assert hidden.pixels == 0 and hidden.box == plume.box
 
 
 def test_same_command_gives_identical_arrays(detection: Dataset, tmp_path: Path) -> None:

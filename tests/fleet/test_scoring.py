@@ -47,6 +47,16 @@ def test_fire_hits_misses_fragments_and_ignored_small_fires() -> None:
     assert fire.localization_m == pytest.approx([0.5])  # the fragment with a position, 0.3 by 0.4 m off
 
 
+def test_smoke_outside_its_visible_pixels_but_in_its_plume_is_neither_right_nor_wrong() -> None:
+    plume = inst("smoke", (40, 10, 59, 19), pixels=200, extent=[0, 0, 159, 29])
+    labels = [frame([plume]), frame([plume]), frame([plume])]
+    preds = [{"detections": [det("smoke", (100, 0, 150, 20))]},    # in the plume's faint part
+             {"detections": [det("smoke", (40, 10, 60, 20))]},     # on the visible smoke
+             {"detections": [det("smoke", (60, 60, 100, 100))]}]   # below the plume: a false alarm
+    smoke = score_detection(labels, preds)["smoke"]
+    assert (smoke.positives, smoke.recalled, smoke.tp, smoke.fp) == (3, 1, 1, 1)
+
+
 def test_intruders_are_scored_against_authorisation_not_against_person_boxes() -> None:
     labels = [frame([inst("person", (10, 10, 40, 100), authorized=False),
                      inst("person", (80, 10, 110, 100), authorized=True),

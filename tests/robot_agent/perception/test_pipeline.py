@@ -96,9 +96,16 @@ def test_frames_that_do_not_decode_are_refused(perception, frames) -> None:
 def test_only_people_tall_enough_and_whole_in_view_are_identified() -> None:
     from robot_agent.perception.pipeline import identifiable
     assert identifiable((50, 20, 65, 60), 160, 120)
+    assert identifiable((50, 20, 65, 41), 160, 120)       # 22 px: a few px short of the scorer's 24 is box jitter
     assert not identifiable((50, 20, 65, 40), 160, 120)   # 21 px tall: too far
     assert not identifiable((0, 20, 15, 60), 160, 120)    # cut by the left edge
     assert not identifiable((50, 0, 65, 60), 160, 120)    # head out of the frame
+
+
+def test_re_id_also_looks_above_the_box_for_a_helmet() -> None:
+    from robot_agent.perception.pipeline import _with_head_room
+    assert _with_head_room((50, 40, 65, 79)) == (50, 34, 65, 79)   # 40 px tall: 6 px more head room
+    assert _with_head_room((50, 2, 65, 79)) == (50, 0, 65, 79)     # never above the frame
 
 
 def test_a_users_yolo_detector_drops_in(frames, tmp_path) -> None:
