@@ -58,6 +58,10 @@ LISTENER_WAIT_S = 10.0
 """Sync mode: how long to wait for the control center's subscription before joining the ticks."""
 
 
+REASONERS = ("planner", "rule", "llm")
+"""The decision layer's reasoners: the offline planner, the paper's rule baseline, a language model."""
+
+
 @dataclass(frozen=True)
 class AgentConfig:
     """Settings of one robot agent.
@@ -80,6 +84,7 @@ class AgentConfig:
         utc_offset_h: plant local time minus fleet time, hours (zone access hours are local).
         yolo_onnx: a YOLOv8 detector exported to ONNX (e.g. trained on D-Fire) to use instead
             of the project's fire / smoke / person network; None: the project's.
+        reasoner: the decision layer's reasoner, one of REASONERS.
     """
 
     robot_id: str
@@ -97,6 +102,7 @@ class AgentConfig:
     personnel_db: str | None = None
     utc_offset_h: float = 0.0
     yolo_onnx: str | None = None
+    reasoner: str = "planner"
 
     @property
     def period(self) -> float:
@@ -329,6 +335,7 @@ def parse_args(argv: list[str] | None = None) -> tuple[AgentConfig, argparse.Nam
     p.add_argument("--utc-offset", type=float, default=0.0, help="plant local time minus UTC, hours")
     p.add_argument("--yolo-onnx", default=None, metavar="PATH",
                    help="a YOLOv8 detector exported to ONNX, instead of the project's network")
+    p.add_argument("--reasoner", choices=REASONERS, default="planner", help="the decision layer's reasoner")
     add_transport_args(p)
     args = p.parse_args(argv)
     try:
@@ -348,7 +355,7 @@ def parse_args(argv: list[str] | None = None) -> tuple[AgentConfig, argparse.Nam
                        sync=args.sync, control_rate=args.control_rate, locomotion=args.locomotion,
                        state_dir=args.state_dir, perception=not args.no_perception,
                        personnel_db=args.personnel_db, utc_offset_h=args.utc_offset,
-                       yolo_onnx=args.yolo_onnx), args
+                       yolo_onnx=args.yolo_onnx, reasoner=args.reasoner), args
 
 
 def main(argv: list[str] | None = None) -> int:
