@@ -33,6 +33,8 @@ from shared.transport import TransportConfig, open_session
 SCENARIOS = ("patrol", "fire", "thermal", "intruder", "mixed")
 """fleet.scenarios.SCENARIOS (not imported: this launcher imports no wing; a test keeps them equal)."""
 LOCOMOTION = ("kinematic",)
+REASONERS = ("planner", "rule", "llm")
+"""robot_agent.agent.REASONERS (not imported, as SCENARIOS)."""
 STOP_GRACE_S = 4.0
 SYNC_START_HOUR = 8.0
 """A --sync run's fleet time starts at 0 (midnight UTC); the agents take it as 08:00 local, the
@@ -65,6 +67,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="lock-step simulation: reproducible from the seed, as fast as the machine allows")
     p.add_argument("--report", type=Path, default=None, metavar="PATH.json")
     p.add_argument("--locomotion", choices=LOCOMOTION, default="kinematic")
+    p.add_argument("--reasoner", choices=REASONERS, default="planner", help="every robot's reasoner")
+    p.add_argument("--truth", type=Path, default=None, metavar="PATH.jsonl",
+                   help="the simulator writes its ground-truth event log here (for scoring)")
     p.add_argument("--listen", default=None, metavar="ENDPOINT",
                    help="router endpoint, e.g. tcp/127.0.0.1:7447 (default: a free loopback port)")
     p.add_argument("--site", default="default")
@@ -83,6 +88,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
             TransportConfig(mode="router", listen=(args.listen,))
     except (FacilityError, ValueError) as exc:
         p.error(str(exc))
+    if args.truth is not None and not args.truth.resolve().parent.is_dir():
+        p.error(f"--truth {args.truth}: no such folder")
     if args.robots > len(facility.docks):
         p.error(f"--robots {args.robots}: facility {facility.name!r} has {len(facility.docks)} docks")
     return args
@@ -120,12 +127,15 @@ def children(args: argparse.Namespace, endpoint: str, run_dir: Path, personnel: 
            "--locomotion", args.locomotion, "--scenario", args.scenario, *sync]
     if args.no_cameras:
         sim.append("--no-cameras")
+    if args.truth is not None:
+        sim += ["--truth", str(args.truth.resolve())]  # the simulator runs in the repo folder
     # Each simulated robot starts fresh: its own alert outbox and thermal baselines, in the run's folder.
     perception = ["--personnel-db", str(personnel)] if personnel else ["--no-perception"]
     if args.sync:
         perception += ["--utc-offset", str(SYNC_START_HOUR)]
     agents = [Child(rid, ["-m", "robot_agent", "--id", rid, *common, "--facility", args.facility,
-                          "--seed", str(args.seed + i), "--state-dir", str(run_dir / rid), *perception, *sync])
+                          "--seed", str(args.seed + i), "--state-dir", str(run_dir / rid),
+                          "--reasoner", args.reasoner, *perception, *sync])
               for i, rid in enumerate(robot_ids)]
     return [Child("control_center", center), *agents, Child("fleet.sim", sim)]
 
@@ -210,8 +220,8 @@ def main(argv: list[str] | None = None) -> int:
             report = recorder.report({
                 "facility": load_facility(args.facility).name, "scenario": args.scenario,
                 "seed": args.seed, "sync": args.sync, "duration": args.duration,
-                "robot_count": args.robots, "locomotion": args.locomotion,
-                "crashed": crashed,
+                "robot_count": args.robots, "locomotion": args.locomotion, "reasoner": args.reasoner,
+                "truth": None if args.truth is None else str(args.truth), "crashed": crashed,
             })
             recorder.close()
             wall = time.monotonic() - started
