@@ -9,6 +9,10 @@
             stuck valve or an intruder
 
 The same (name, facility, seed) always gives the same schedule (`Scenario.schedule()`).
+With `actuator_fault_rate` P the scenario also fails actuators the response will want, each
+with probability P: the suppression systems over a scheduled fire's zone go offline, a valve
+scheduled to stick stops responding (`Scenario.actuator_faults`, drawn from a stream of their
+own, so the schedule stays the same for any P).
 
 The personnel roster lives here for now (`ROSTER`): the personnel list file format in
 shared/ belongs to another issue; until it exists the simulator is the only user.
@@ -90,6 +94,16 @@ class PersonEvent:
 
 
 @dataclass(frozen=True)
+class ActuatorFaults:
+    """Actuators that fail for a whole run; the BMS reports them and refuses to use them."""
+
+    suppression_offline: tuple[str, ...] = ()
+    """Suppression system ids that cannot discharge."""
+    valves_unresponsive: tuple[str, ...] = ()
+    """Valve ids whose actuator ignores setpoint and reset commands."""
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     seed: int
@@ -97,6 +111,7 @@ class Scenario:
     valve_faults: tuple[ValveFaultEvent, ...] = ()
     people: tuple[PersonEvent, ...] = ()
     roster: tuple[PersonSpec, ...] = field(default=ROSTER)
+    actuator_faults: ActuatorFaults = field(default_factory=ActuatorFaults)
 
     def schedule(self) -> list[tuple[float, str, str, str]]:
         """Every event as (time, kind, id, where), in time order."""
@@ -158,10 +173,31 @@ def _valve(facility: Facility, rng: np.random.Generator, at: float) -> ValveFaul
     return ValveFaultEvent(at, pool[int(rng.integers(len(pool)))].id, stuck_at=0.15)
 
 
-def make_scenario(name: str, facility: Facility, seed: int, horizon: float = 7200.0) -> Scenario:
+def _actuator_faults(facility: Facility, fires: list[FireEvent], valves: list[ValveFaultEvent], seed: int,
+                     rate: float) -> ActuatorFaults:
+    """Each actuator a scheduled hazard calls for fails with probability `rate`."""
+    equipment = {e.id: e for e in facility.equipment}
+    zones: set[str | None] = set()
+    for f in fires:
+        if isinstance(f.place, str):
+            zones.add(equipment[f.place].zone)
+        else:
+            zone = facility.zone_at(*f.place)
+            zones.add(zone.id if zone else None)
+    systems = [s.id for s in facility.suppression if s.zone in zones]
+    stuck = [v.valve_id for v in valves]
+    failed = np.random.default_rng([seed, 0xFA17]).random(len(systems) + len(stuck)) < rate
+    return ActuatorFaults(tuple(s for s, f in zip(systems, failed) if f),
+                          tuple(v for v, f in zip(stuck, failed[len(systems):]) if f))
+
+
+def make_scenario(name: str, facility: Facility, seed: int, horizon: float = 7200.0,
+                  actuator_fault_rate: float = 0.0) -> Scenario:
     """The seeded schedule of scenario `name` on `facility` (ValueError for an unknown name)."""
     if name not in SCENARIOS:
         raise ValueError(f"unknown scenario {name!r}; choose one of {', '.join(SCENARIOS)}")
+    if not 0.0 <= actuator_fault_rate <= 1.0:
+        raise ValueError(f"actuator_fault_rate {actuator_fault_rate} outside 0..1")
     rng = np.random.default_rng([seed, 0x5CE7A])
     grid = FloorGrid(facility)
     n_workers = 3 if name == "patrol" else 2
@@ -203,4 +239,5 @@ def make_scenario(name: str, facility: Facility, seed: int, horizon: float = 720
                 add_valve(t)
             else:
                 add_intruder(t)
-    return Scenario(name, seed, tuple(fires), tuple(valves), tuple(people))
+    return Scenario(name, seed, tuple(fires), tuple(valves), tuple(people),
+                    actuator_faults=_actuator_faults(facility, fires, valves, seed, actuator_fault_rate))

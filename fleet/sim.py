@@ -34,6 +34,7 @@ import mujoco
 import numpy as np
 import zenoh
 
+from fleet.bms import DEFAULT_MAX_SKEW_S, Actuators, AuditLog, Bms, BmsNode, default_audit_path
 from fleet.hazards.groundtruth import GroundTruth, ground_truth
 from fleet.hazards.manager import Hazards
 from fleet.locomotion import LOCOMOTION_BACKENDS, make_locomotion
@@ -54,6 +55,7 @@ from shared.messages import (
     VelocityCommand,
     check_id,
 )
+from shared.signing import KeyFileError, load_keys
 from shared.transport import (
     DropCounter,
     TransportConfig,
@@ -117,6 +119,16 @@ class SimConfig:
     """Simulated seconds between SimStatus messages."""
     truth: str | None = None
     """Write the ground-truth event log (fleet/truth.py) to this JSONL file; None: none."""
+    bms_keys: str | None = None
+    """Key file of the senders the BMS trusts (shared/signing.py); None: it answers `status` only."""
+    bms_audit: str | None = None
+    """The BMS's append-only audit log (JSONL); None: ~/.cache/safeguard/fleet/bms_audit.jsonl."""
+    bms_max_skew: float = DEFAULT_MAX_SKEW_S
+    """Fleet seconds a BMS request's stamp may lie from the simulator's clock, either way."""
+    actuator_faults: tuple[str, ...] = ()
+    """Suppression systems offline and valves not responding for the whole run."""
+    actuator_fault_rate: float = 0.0
+    """Probability that each actuator the scenario's hazards call for fails (fleet/scenarios.py)."""
 
     @property
     def robot_ids(self) -> list[str]:
@@ -174,8 +186,14 @@ class Simulator:
                        if config.cameras else None)
         # Hazards and thermal noise draw from their own seeded streams, so adding them leaves
         # the locomotion's random sequence as it was.
-        self.scenario = make_scenario(config.scenario, facility, config.seed)
+        self.scenario = make_scenario(config.scenario, facility, config.seed,
+                                      actuator_fault_rate=config.actuator_fault_rate)
         self.hazards = Hazards(self.world, self.scenario)
+        self.actuators = Actuators(self.hazards, self.scenario.actuator_faults)
+        for actuator in config.actuator_faults:
+            self.actuators.set_fault(actuator)
+        self.plant_lock = threading.RLock()
+        """Held while the hazards change or are read: the BMS acts on them from Zenoh's threads."""
         self._segmentation: SegmentationCamera | None = None
         self.thermal = (ThermalCamera(self.world.model, config.thermal_camera,
                                       rng=np.random.default_rng([config.seed, 0x7E4]),
@@ -203,7 +221,7 @@ class Simulator:
         return self._segmentation
 
     # ---------------------------------------------------------------- hazard control
-    # What the BMS will reach over Zenoh (another issue); each acts at the current tick.
+    # Direct control for tests and tools (over Zenoh, fleet/bms.py acts); each acts at the current tick.
 
     def suppress(self, zone_id: str) -> list[str]:
         """Discharge the zone's suppression; the ids of the fires it hits."""
@@ -303,10 +321,11 @@ class Simulator:
                     twist = (cmd.twist.vx, cmd.twist.vy, cmd.twist.wz)
             self.locomotion.command(rid, *twist)
         self.locomotion.step(self.config.dt)
-        self.tick += 1
-        self.hazards.update(self.data, self.sim_time)
-        mujoco.mj_kinematics(self.world.model, self.data)  # hazard bodies moved
-        self.observe_truth()
+        with self.plant_lock:  # a BMS request sees the plant before this tick or after it
+            self.tick += 1
+            self.hazards.update(self.data, self.sim_time)
+            mujoco.mj_kinematics(self.world.model, self.data)  # hazard bodies moved
+            self.observe_truth()
 
     def observe_truth(self) -> None:
         """Log this tick's hazard changes to the truth log, if one is open."""
@@ -334,7 +353,8 @@ class Simulator:
 class SimNode:
     """The simulator's side of the wire: publishers and the command subscriber."""
 
-    def __init__(self, sim: Simulator, session: zenoh.Session, keys: Keys, lossless: bool) -> None:
+    def __init__(self, sim: Simulator, session: zenoh.Session, keys: Keys, lossless: bool,
+                 bms: Bms | None = None) -> None:
         """Declare publishers and the command subscriber.
 
         Args:
@@ -343,8 +363,10 @@ class SimNode:
             keys: key builders of the site.
             lossless: block instead of dropping sensor data under congestion (sync runs
                 must see every frame to be reproducible).
+            bms: the plant's BMS to serve (its state goes out with every SimStatus); None: none.
         """
         self.sim = sim
+        self.bms = BmsNode(bms, session, keys) if bms is not None else None
         self.keys = keys
         self.drops = DropCounter()
         self.published = 0
@@ -380,7 +402,9 @@ class SimNode:
     def publish_tick(self, sync: bool) -> None:
         """Publish this tick's sensor data, then its ClockTick."""
         kinds = set()
-        for rid, kind, msg in self.sim.sense():
+        with self.sim.plant_lock:  # a BMS request must not change the hazards mid-frame
+            messages = self.sim.sense()
+        for rid, kind, msg in messages:
             self._pubs[(rid, kind)].put(encode(msg))
             kinds.add(kind)
             self.published += 1
@@ -399,8 +423,12 @@ class SimNode:
         status = SimStatus(stamp=self.sim.stamp, tick=self.sim.tick, real_time_factor=min(rtf, 1e6),
                            robots=self.sim.stats(), finished=finished)
         self._status.put(encode(status))
+        if self.bms is not None:
+            self.bms.publish_state()
 
     def close(self) -> None:
+        if self.bms is not None:
+            self.bms.close()
         self._cmd_sub.undeclare()
         for pub in (*self._pubs.values(), self._clock, self._status):
             pub.undeclare()
@@ -427,7 +455,7 @@ def run(config: SimConfig, transport: TransportConfig, stop: threading.Event) ->
                 raise RuntimeError(f"--truth {config.truth}: {exc.strerror}") from None
             sim.observe_truth()
         with open_session(transport) as session:
-            node = SimNode(sim, session, keys, lossless=config.sync)
+            node = SimNode(sim, session, keys, lossless=config.sync, bms=_bms(sim, config))
             barrier = TickBarrier(session, keys) if config.sync else None
             try:
                 cameras = (f"{config.camera.width}x{config.camera.height} at "
@@ -455,6 +483,15 @@ def run(config: SimConfig, transport: TransportConfig, stop: threading.Event) ->
             sim.truth.close(sim.sim_time)
         sim.close()
     return 0
+
+
+def _bms(sim: Simulator, config: SimConfig) -> Bms:
+    """The plant's BMS, trusting the senders of `config.bms_keys`, clocked by the ticks."""
+    trusted = load_keys(config.bms_keys) if config.bms_keys else None
+    if trusted is None:
+        log.warning("no --bms-keys: the BMS answers status requests only")
+    audit = AuditLog(config.bms_audit or default_audit_path())
+    return Bms(sim.actuators, lambda: sim.stamp, sim.plant_lock, trusted, audit, config.bms_max_skew)
 
 
 COMMAND_WAIT_S = 2.0
@@ -563,6 +600,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a G1 MJCF file (default: the project's fleet/assets/g1.xml)")
     p.add_argument("--truth", default=None, metavar="PATH.jsonl",
                    help="write the ground-truth event log here (for scoring; fleet/truth.py)")
+    p.add_argument("--bms-keys", default=None, metavar="PATH",
+                   help="key file of the senders the BMS trusts; without it the BMS answers status only")
+    p.add_argument("--bms-audit", default=None, metavar="PATH.jsonl",
+                   help="the BMS's audit log (default ~/.cache/safeguard/fleet/bms_audit.jsonl)")
+    p.add_argument("--bms-max-skew", type=float, default=DEFAULT_MAX_SKEW_S, metavar="S",
+                   help="fleet seconds a BMS request's stamp may lie from the simulator's clock")
+    p.add_argument("--actuator-fault", action="append", default=[], metavar="ID",
+                   help="a suppression system offline or a valve not responding, all run (repeatable)")
+    p.add_argument("--actuator-fault-rate", type=float, default=0.0, metavar="P",
+                   help="probability that each actuator the scenario's hazards call for fails")
     add_transport_args(p)
     return p
 
@@ -605,9 +652,10 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[SimConfig, TransportC
     if a.truth is not None and not Path(a.truth).resolve().parent.is_dir():
         p.error(f"--truth {a.truth}: no such folder")
     try:
-        load_facility(a.facility)
+        facility = load_facility(a.facility)
     except FacilityError as exc:
         p.error(f"--facility: {exc}")
+    _check_bms_args(p, a, facility)
     try:
         transport = transport_from_args(a)
     except (ValueError, OSError) as exc:
@@ -618,8 +666,27 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[SimConfig, TransportC
         control_rate=a.control_rate, camera_rate=a.camera_rate, cameras=not a.no_cameras,
         camera=CameraConfig(width=a.camera_width, height=a.camera_height, jpeg_quality=a.jpeg_quality),
         locomotion=a.locomotion, g1_model=a.g1_model, thermal=not a.no_thermal,
-        thermal_rate=a.thermal_rate, scenario=a.scenario, truth=a.truth)
+        thermal_rate=a.thermal_rate, scenario=a.scenario, truth=a.truth, bms_keys=a.bms_keys,
+        bms_audit=a.bms_audit, bms_max_skew=a.bms_max_skew, actuator_faults=tuple(a.actuator_fault),
+        actuator_fault_rate=a.actuator_fault_rate)
     return config, transport
+
+
+def _check_bms_args(p: argparse.ArgumentParser, a: argparse.Namespace, facility: Facility) -> None:
+    """Exit with a usage error on a bad --bms-* or --actuator-fault* flag."""
+    if a.bms_keys is not None:
+        try:
+            load_keys(a.bms_keys)
+        except KeyFileError as exc:
+            p.error(f"--bms-keys: {exc}")
+    if not (math.isfinite(a.bms_max_skew) and a.bms_max_skew > 0):
+        p.error(f"--bms-max-skew must be > 0 s, got {a.bms_max_skew}")
+    if not 0.0 <= a.actuator_fault_rate <= 1.0:
+        p.error(f"--actuator-fault-rate must be 0..1, got {a.actuator_fault_rate}")
+    actuators = {s.id for s in facility.suppression} | {v.id for pipe in facility.pipes for v in pipe.valves}
+    for actuator in a.actuator_fault:
+        if actuator not in actuators:
+            p.error(f"--actuator-fault {actuator}: no suppression system or valve of that id in {facility.name}")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

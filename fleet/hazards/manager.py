@@ -5,8 +5,9 @@ writes the hazard bodies into the model (call `mj_kinematics` afterwards, as the
 step does). `geom_temperatures()` is every geom's true surface temperature at that time, the
 thermal camera's input; `emissivity` its emissivity.
 
-Control (what the BMS will call, over Zenoh in another issue): `ignite`, `suppress(zone_id)`,
-`isolate(circuit_id)`, `stick_valve`, `reset_valve(valve_id)`, `add_person`.
+Control (the BMS, fleet/bms.py, calls the plant's side of it over Zenoh): `ignite`,
+`suppress(zone_id)`, `isolate(circuit_id)`, `restore(circuit_id)`, `stick_valve`,
+`reset_valve(valve_id)`, `add_person`.
 """
 
 from __future__ import annotations
@@ -59,6 +60,8 @@ class Hazards:
         self.bodies = HazardBodies(world.model)
         self.pipes = PipeThermal(world.facility)
         self.fires: dict[str, Fire] = {}
+        self.isolated: set[str] = set()
+        """Circuits whose power is isolated now."""
         self.people: dict[str, Person] = {}
         self._fire_slot: dict[str, int] = {}
         self._person_slot: dict[str, int] = {}
@@ -154,6 +157,8 @@ class Hazards:
             zone = self.facility.zone_at(x, y)
             fire = Fire(fire_id, (x, y, 0.0), self.t if at is None else at,
                         zone=zone.id if zone else None, **params)
+        if fire.circuit in self.isolated:  # a machine without power starts no growing fire
+            fire.isolate(fire.ignite_at)
         self.fires[fire_id] = fire
         fire.step(self.t)
         return fire
@@ -178,10 +183,21 @@ class Hazards:
         """Isolate a power circuit; returns the ids of the electrical fires it fed (KeyError if unknown)."""
         if all(c.id != circuit_id for c in self.facility.circuits):
             raise KeyError(f"no circuit {circuit_id!r}")
-        hit = [f.fire_id for f in self.fires.values() if f.circuit == circuit_id and f.burning]
+        self.isolated.add(circuit_id)
+        hit = self.fires_fed_by(circuit_id)
         for fid in hit:
             self.fires[fid].isolate(self.t)
         return hit
+
+    def restore(self, circuit_id: str) -> None:
+        """Energise an isolated circuit again (KeyError if unknown); fires it fed stay isolated."""
+        if all(c.id != circuit_id for c in self.facility.circuits):
+            raise KeyError(f"no circuit {circuit_id!r}")
+        self.isolated.discard(circuit_id)
+
+    def fires_fed_by(self, circuit_id: str) -> list[str]:
+        """The ids of the fires burning now on the circuit's equipment."""
+        return [f.fire_id for f in self.fires.values() if f.circuit == circuit_id and f.burning]
 
     def stick_valve(self, valve_id: str, stuck_at: float = 0.15, at: float | None = None) -> None:
         self.pipes.stick_valve(valve_id, self.t if at is None else at, stuck_at)

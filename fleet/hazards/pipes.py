@@ -77,6 +77,8 @@ class PipeThermal:
             for v in p.valves:
                 self.valves[v.id] = (p, v, float(arc_length(p.points, v.position)[0]))
         self.faults: dict[str, ValveFault] = {}
+        self.setpoints: dict[str, float] = {vid: v.setpoint for vid, (_, v, _) in self.valves.items()}
+        """Commanded opening per valve: the facility's setpoint until the BMS sets another."""
 
     def stick_valve(self, valve_id: str, t: float, stuck_at: float = PAPER_STUCK,
                     rise_tau_s: float = 60.0) -> ValveFault:
@@ -102,13 +104,28 @@ class PipeThermal:
         fault.reset_at = t
         return True
 
+    def set_setpoint(self, valve_id: str, setpoint: float) -> None:
+        """Command a new opening (0..1); a stuck valve takes it only once reset.
+
+        The hot spot of a stuck valve keeps its size: it measures the flow the process needs,
+        the facility's setpoint, not what was commanded since.
+        """
+        if valve_id not in self.valves:
+            raise KeyError(valve_id)
+        if not 0.0 <= setpoint <= 1.0:
+            raise ValueError(f"setpoint {setpoint} outside 0..1")
+        self.setpoints[valve_id] = setpoint
+
+    def stuck(self, valve_id: str, t: float) -> bool:
+        """Whether the valve is stuck at time t (faulted and not yet reset)."""
+        f = self.faults.get(valve_id)
+        return f is not None and f.start <= t and (f.reset_at is None or t < f.reset_at)
+
     def valve_opening(self, valve_id: str, t: float) -> float:
         """Opening fraction the valve actually holds at time t."""
-        _, valve, _ = self.valves[valve_id]
-        f = self.faults.get(valve_id)
-        if f is not None and f.start <= t and (f.reset_at is None or t < f.reset_at):
-            return f.stuck_at
-        return valve.setpoint
+        if self.stuck(valve_id, t):
+            return self.faults[valve_id].stuck_at
+        return self.setpoints[valve_id]
 
     def profile(self, pipe_id: str, s: npt.ArrayLike, t: float) -> npt.NDArray[np.float64]:
         """Temperatures (degC) at arc lengths s (m) along the pipe at time t."""
