@@ -28,6 +28,7 @@ from pathlib import Path
 from shared.facility import FacilityError, load_facility
 from shared.keys import Keys
 from shared.report import RunRecorder
+from shared.signing import new_keys, write_keys
 from shared.transport import TransportConfig, open_session
 
 SCENARIOS = ("patrol", "fire", "thermal", "intruder", "mixed")
@@ -43,6 +44,8 @@ ENROL_PHOTOS = 48
 """Photos of the roster rendered for enrolment (six per worker)."""
 """SIGTERM-to-SIGKILL grace per child; all children are signalled at once, so the whole
 fleet is down well within the 5 s the command-line contract promises."""
+BMS_KEYS = "bms_keys.yaml"
+"""The run's BMS key file, in the run's folder (all robots) and in each robot's (its own)."""
 
 
 @dataclass(frozen=True)
@@ -114,17 +117,37 @@ def enrol_roster(run_dir: Path, seed: int) -> Path:
     return db
 
 
+def robot_ids(args: argparse.Namespace) -> list[str]:
+    """The run's robot ids, g1_0 ... g1_{N-1}."""
+    return [f"g1_{i}" for i in range(args.robots)]
+
+
+def write_bms_keys(run_dir: Path, robots: list[str]) -> None:
+    """Fresh BMS keys for the run: every robot's for the simulator's BMS, each robot's own in
+    its state folder (`run_dir/{id}/`), as each G1 would hold only its own."""
+    keys = new_keys(robots)
+    write_keys(run_dir / BMS_KEYS, keys)
+    for rid, key in keys.items():
+        (run_dir / rid).mkdir(exist_ok=True)
+        write_keys(run_dir / rid / BMS_KEYS, {rid: key})
+
+
+def bms_audit_path(args: argparse.Namespace, run_dir: Path) -> Path:
+    """Beside the report (NAME.bms_audit.jsonl) when there is one, else in the run's folder."""
+    return args.report.resolve().with_suffix(".bms_audit.jsonl") if args.report else run_dir / "bms_audit.jsonl"
+
+
 def children(args: argparse.Namespace, endpoint: str, run_dir: Path, personnel: Path | None) -> list[Child]:
     common = ["--mode", "client", "--connect", endpoint, "--site", args.site]
     sync = ["--sync"] if args.sync else []
-    robot_ids = [f"g1_{i}" for i in range(args.robots)]
     center = ["-m", "control_center", "run", *common, "--facility", args.facility,
               "--ui-port", str(args.ui_port), "--seed", str(args.seed), *sync]
     if args.headless:
         center.append("--headless")
     sim = ["-m", "fleet.sim", *common, "--facility", args.facility, "--robots", str(args.robots),
            "--seed", str(args.seed), "--duration", str(args.duration),
-           "--locomotion", args.locomotion, "--scenario", args.scenario, *sync]
+           "--locomotion", args.locomotion, "--scenario", args.scenario, *sync,
+           "--bms-keys", str(run_dir / BMS_KEYS), "--bms-audit", str(bms_audit_path(args, run_dir))]
     if args.no_cameras:
         sim.append("--no-cameras")
     if args.truth is not None:
@@ -135,8 +158,9 @@ def children(args: argparse.Namespace, endpoint: str, run_dir: Path, personnel: 
         perception += ["--utc-offset", str(SYNC_START_HOUR)]
     agents = [Child(rid, ["-m", "robot_agent", "--id", rid, *common, "--facility", args.facility,
                           "--seed", str(args.seed + i), "--state-dir", str(run_dir / rid),
-                          "--reasoner", args.reasoner, *perception, *sync])
-              for i, rid in enumerate(robot_ids)]
+                          "--reasoner", args.reasoner, "--bms-keys", str(run_dir / rid / BMS_KEYS),
+                          *perception, *sync])
+              for i, rid in enumerate(robot_ids(args))]
     return [Child("control_center", center), *agents, Child("fleet.sim", sim)]
 
 
@@ -192,6 +216,7 @@ def main(argv: list[str] | None = None) -> int:
         session = open_session(TransportConfig(mode="client", connect=(endpoint,)))
         recorder = RunRecorder(session, Keys(args.site))
         personnel = None if args.no_cameras else enrol_roster(run_dir, args.seed)
+        write_bms_keys(run_dir, robot_ids(args))
         for child in children(args, endpoint, run_dir, personnel):
             procs[child.name] = start(child)
         if not args.headless:

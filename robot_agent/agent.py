@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import zenoh
 
+from robot_agent.action.actuation import BmsClient
 from robot_agent.action.alerts import AlertSender, default_state_dir
 from robot_agent.action.locomotion import make_locomotion
 from robot_agent.decision.hazard_watch import HazardAlert, HazardWatch
@@ -45,6 +46,7 @@ from shared.messages import (
     RobotState, ThermalFrame, check_id,
 )
 from shared.codec import encode
+from shared.signing import KeyFileError, key_of
 from shared.transport import (
     DropCounter, add_transport_args, open_session, put, transport_from_args, typed_handler, wait_matched,
 )
@@ -85,6 +87,8 @@ class AgentConfig:
         yolo_onnx: a YOLOv8 detector exported to ONNX (e.g. trained on D-Fire) to use instead
             of the project's fire / smoke / person network; None: the project's.
         reasoner: the decision layer's reasoner, one of REASONERS.
+        bms_keys: a key file holding this robot's BMS key (shared/signing.py); None: no
+            BmsClient, the robot cannot act on the plant.
     """
 
     robot_id: str
@@ -103,6 +107,7 @@ class AgentConfig:
     utc_offset_h: float = 0.0
     yolo_onnx: str | None = None
     reasoner: str = "planner"
+    bms_keys: str | None = None
 
     @property
     def period(self) -> float:
@@ -182,6 +187,10 @@ class Agent:
             self.watch = HazardWatch(facility, config.robot_id, utc_offset_h=config.utc_offset_h)
         state_dir = Path(config.state_dir) if config.state_dir else default_state_dir(config.robot_id)
         self.thermal_watch = ThermalWatch(facility, BaselineStore(state_dir / "baselines"))
+        self.now = 0.0
+        """Fleet time of the tick being handled: the stamp of BMS requests."""
+        self.bms = (BmsClient(session, keys, config.robot_id, key_of(config.bms_keys, config.robot_id),
+                              lambda: self.now, state_dir=state_dir) if config.bms_keys else None)
         self.visits: list[CheckpointVisit] = []
         self.drops = DropCounter()
         self._inbox = inbox = _Inbox(lockstep=config.sync)
@@ -207,7 +216,7 @@ class Agent:
 
     def step(self, tick: ClockTick) -> None:
         """One control period, at the tick's fleet time."""
-        now = tick.stamp
+        self.now = now = tick.stamp
         if tick.sync and not self._inbox.wait_sensors(tick.sensors, now, SENSOR_WAIT_S):
             log.warning("tick %d: sensor data %s did not arrive", tick.tick, tick.sensors)
         odom, frame, task = self._inbox.take(now)
@@ -302,6 +311,8 @@ class Agent:
     def close(self) -> None:
         self.locomotion.command(0.0, 0.0, 0.0, 0.0)
         self.alerts.close()
+        if self.bms is not None:
+            self.bms.close()
         if self._personnel is not None:
             self._personnel.close()
         self._token.undeclare()
@@ -336,6 +347,8 @@ def parse_args(argv: list[str] | None = None) -> tuple[AgentConfig, argparse.Nam
     p.add_argument("--yolo-onnx", default=None, metavar="PATH",
                    help="a YOLOv8 detector exported to ONNX, instead of the project's network")
     p.add_argument("--reasoner", choices=REASONERS, default="planner", help="the decision layer's reasoner")
+    p.add_argument("--bms-keys", default=None, metavar="PATH",
+                   help="key file with this robot's BMS key (without it the robot cannot act on the plant)")
     add_transport_args(p)
     args = p.parse_args(argv)
     try:
@@ -351,11 +364,16 @@ def parse_args(argv: list[str] | None = None) -> tuple[AgentConfig, argparse.Nam
         p.error(f"--yolo-onnx {args.yolo_onnx} does not exist")
     if args.personnel_db is not None and not os.path.isfile(args.personnel_db):
         p.error(f"--personnel-db {args.personnel_db} does not exist (enrol with python -m robot_agent.memory.personnel)")
+    if args.bms_keys is not None:
+        try:
+            key_of(args.bms_keys, args.id)
+        except KeyFileError as exc:
+            p.error(f"--bms-keys: {exc}")
     return AgentConfig(robot_id=args.id, facility=args.facility, site=args.site, seed=args.seed,
                        sync=args.sync, control_rate=args.control_rate, locomotion=args.locomotion,
                        state_dir=args.state_dir, perception=not args.no_perception,
                        personnel_db=args.personnel_db, utc_offset_h=args.utc_offset,
-                       yolo_onnx=args.yolo_onnx, reasoner=args.reasoner), args
+                       yolo_onnx=args.yolo_onnx, reasoner=args.reasoner, bms_keys=args.bms_keys), args
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -10,7 +10,8 @@ A request's signature is HMAC-SHA256, under the sender's key, of its canonical e
 msgpack array ["safeguard.bms/1", request_id, sender, action, target, value, stamp], floats
 always as float 64, so that any msgpack library reproduces it byte for byte.
 
-    python -m shared.signing keygen --out keys.yaml g1_0 g1_1 op_ada
+    python -m shared.signing keygen --out keys.yaml g1_0 g1_1 op_ada   # for the BMS
+    python -m shared.signing extract keys.yaml g1_0 --out g1_0.yaml     # for robot g1_0 alone
 """
 
 from __future__ import annotations
@@ -155,24 +156,30 @@ def write_keys(path: str | Path, keys: Mapping[str, bytes]) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """`python -m shared.signing keygen --out FILE ID...`: write fresh keys for senders."""
+    """`python -m shared.signing keygen|extract ...`: write key files; returns the exit status."""
     p = argparse.ArgumentParser(prog="python -m shared.signing", description="BMS key files.")
     sub = p.add_subparsers(dest="command", required=True)
     gen = sub.add_parser("keygen", help="write a key file with a fresh key for each sender")
-    gen.add_argument("--out", required=True, type=Path, help="the key file to write (mode 0600)")
-    gen.add_argument("--force", action="store_true", help="replace an existing file")
     gen.add_argument("senders", nargs="+", metavar="ID", help="robot or operator ids")
+    one = sub.add_parser("extract", help="write a key file with one sender's key from another")
+    one.add_argument("keys", type=Path, help="the key file holding it")
+    one.add_argument("sender", metavar="ID")
+    for cmd in (gen, one):
+        cmd.add_argument("--out", required=True, type=Path, help="the key file to write (mode 0600)")
+        cmd.add_argument("--force", action="store_true", help="replace an existing file")
     args = p.parse_args(argv)
     if args.out.exists() and not args.force:
         p.error(f"{args.out} exists (--force replaces it)")
     try:
-        write_keys(args.out, new_keys(args.senders))
-    except ValueError as exc:
+        keys = (new_keys(args.senders) if args.command == "keygen"
+                else {args.sender: key_of(args.keys, args.sender)})
+        write_keys(args.out, keys)
+    except ValueError as exc:  # a bad id, or a key file we cannot use
         p.error(str(exc))
     except OSError as exc:
         print(f"shared.signing: {exc}", file=sys.stderr)
         return 1
-    print(f"wrote keys for {', '.join(args.senders)} to {args.out}")
+    print(f"wrote keys for {', '.join(keys)} to {args.out}")
     return 0
 
 

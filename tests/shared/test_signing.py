@@ -144,3 +144,21 @@ def test_keygen_writes_fresh_keys_and_keeps_an_existing_file(tmp_path: Path,
     assert set(load_keys(out)) == {"g1_0"} and load_keys(out)["g1_0"] != first["g1_0"]
     with pytest.raises(SystemExit):
         main(["keygen", "--out", str(tmp_path / "k2.yaml"), "bad id"])
+
+
+def test_extract_gives_a_robot_its_own_key_alone(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    everyone = tmp_path / "keys.yaml"
+    assert main(["keygen", "--out", str(everyone), "g1_0", "g1_1", "op_ada"]) == 0
+    assert main(["extract", str(everyone), "g1_1", "--out", str(tmp_path / "g1_1.yaml")]) == 0
+    assert load_keys(tmp_path / "g1_1.yaml") == {"g1_1": load_keys(everyone)["g1_1"]}
+    with pytest.raises(SystemExit):
+        main(["extract", str(everyone), "g1_9", "--out", str(tmp_path / "g1_9.yaml")])
+    assert "no key for 'g1_9'" in capsys.readouterr().err and not (tmp_path / "g1_9.yaml").exists()
+
+
+def test_the_documented_key_files_are_valid() -> None:
+    assert set(load_keys(REPO / "deploy" / "bms_keys.example.yaml")) == {"g1_0", "g1_1", "g1_2", "op_ada"}
+    text = (REPO / "docs" / "PROTOCOL.md").read_text(encoding="utf-8")
+    section = text.split("### Authentication and the key file", 1)[1]
+    example = re.search(r"^```yaml\n(.*?)^```", section, re.S | re.M)
+    assert example and set(parse_keys(example.group(1), "PROTOCOL.md")) == {"g1_0", "op_ada"}
