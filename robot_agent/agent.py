@@ -190,7 +190,8 @@ class Agent:
         self.now = 0.0
         """Fleet time of the tick being handled: the stamp of BMS requests."""
         self.bms = (BmsClient(session, keys, config.robot_id, key_of(config.bms_keys, config.robot_id),
-                              lambda: self.now, state_dir=state_dir) if config.bms_keys else None)
+                              lambda: self.now, state_dir=state_dir, lockstep=config.sync)
+                    if config.bms_keys else None)
         self.visits: list[CheckpointVisit] = []
         self.drops = DropCounter()
         self._inbox = inbox = _Inbox(lockstep=config.sync)

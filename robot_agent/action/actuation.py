@@ -5,7 +5,9 @@
 When no reply comes it sends the same request once more: the BMS answers a repeat with its
 first reply and never acts twice. A timeout, a missing or a malformed reply comes back as a
 `BmsReply` with `ok` False and the reason, never as an exception: the reasoner reads it as an
-observation. `state()` is the newest `BmsState` heard, on `bms/state` or in a reply.
+observation. `state()` is the newest `BmsState` heard, on `bms/state` or in a reply; in
+lockstep (--sync) only states published before the current tick count, since whether the
+simulator's state of this very tick has arrived yet is a race.
 
 Request ids are `{sender}-{n}`; `n` comes from `{state_dir}/bms_seq`, written before the id is
 used, so a restarted robot never reuses one. docs/PROTOCOL.md ("The building-management
@@ -19,6 +21,7 @@ import math
 import os
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 
@@ -79,21 +82,24 @@ class BmsClient:
         timeout_s: wall seconds to wait for a reply, per attempt.
         state_dir: where the request sequence lives; default ~/.cache/safeguard/{sender}.
         attempts: sends of the same request before giving up (2: one retry).
+        lockstep: the agent runs under --sync (see `state`).
     """
 
     def __init__(self, session: zenoh.Session, keys: Keys, sender: str, key: bytes,
                  clock: Callable[[], float], timeout_s: float = 2.0, *,
-                 state_dir: str | Path | None = None, attempts: int = 2) -> None:
+                 state_dir: str | Path | None = None, attempts: int = 2, lockstep: bool = False) -> None:
         if not (math.isfinite(timeout_s) and timeout_s > 0) or attempts < 1:
             raise ValueError(f"timeout_s must be > 0 and attempts >= 1, got {timeout_s}, {attempts}")
         self.session, self.keys, self.sender = session, keys, sender
         self._key, self.clock, self.timeout_s, self.attempts = key, clock, timeout_s, attempts
+        self.lockstep = lockstep
         self.ids = RequestIds(sender, Path(state_dir or default_state_dir(sender)) / SEQ_FILE)
         self.drops = DropCounter()
         self._lock = threading.Lock()
-        self._state: BmsState | None = None
+        self._replied: BmsState | None = None
+        self._published: deque[BmsState] = deque(maxlen=4)  # one a second: a tick sees at most two
         self._sub = session.declare_subscriber(keys.bms_state, typed_handler(
-            BmsState, lambda _k, s: self._note(s), self.drops))
+            BmsState, lambda _k, s: self._heard(s), self.drops))
 
     def request(self, action: str, target: str = "", value: float = 0.0) -> BmsReply:
         """Ask the BMS for one action (shared.messages.BMS_ACTIONS) and return its reply.
@@ -114,7 +120,9 @@ class BmsClient:
         for _ in range(self.attempts):
             reply, error = self._send(payload, request_id)
             if reply is not None:
-                self._note(reply.state)
+                with self._lock:
+                    if self._replied is None or reply.state.stamp >= self._replied.stamp:
+                        self._replied = reply.state
                 (log.info if reply.ok else log.warning)("BMS %s %s %s: %s", request_id, action, target,
                                                         "done" if reply.ok else reply.error)
                 return reply
@@ -147,15 +155,17 @@ class BmsClient:
     def _failed(self, request_id: str, error: str) -> BmsReply:
         return BmsReply(request_id=request_id, ok=False, error=error[:256], stamp=max(self.clock(), 0.0))
 
-    def _note(self, state: BmsState) -> None:
+    def _heard(self, state: BmsState) -> None:
         with self._lock:
-            if self._state is None or state.stamp >= self._state.stamp:
-                self._state = state
+            self._published.append(state)
 
     def state(self) -> BmsState | None:
         """The newest BmsState heard (on bms/state or in a reply), None before any."""
+        now = self.clock()
         with self._lock:
-            return self._state
+            heard = [s for s in self._published if not self.lockstep or s.stamp < now]
+            known = [s for s in (self._replied, *heard) if s is not None]
+        return max(known, key=lambda s: s.stamp, default=None)
 
     def close(self) -> None:
         """Undeclare the state subscriber."""

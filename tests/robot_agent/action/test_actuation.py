@@ -13,7 +13,7 @@ from robot_agent.action.actuation import BmsClient
 from shared.codec import decode, encode
 from shared.facility import load_facility
 from shared.keys import Keys
-from shared.messages import BmsReply, BmsRequest
+from shared.messages import BmsReply, BmsRequest, BmsState
 from shared.signing import verify, write_keys
 from shared.transport import TransportConfig, open_session
 from tests.support.procs import endpoint, free_port, process, wait_port
@@ -157,6 +157,31 @@ def test_a_bad_or_missing_reply_comes_back_as_a_readable_error(respond: Callable
     reply, requests = _with_stand_in(respond, tmp_path)
     assert not reply.ok and reply.error.startswith(error) and reply.request_id == "g1_0-1"
     assert len(requests) == (2 if error.startswith("no reply") else 1)  # only silence is asked again
+
+
+def test_in_lockstep_only_states_from_before_the_tick_count(tmp_path: Path) -> None:
+    keys = Keys("lockstep")
+    now = [2.0]
+    with open_session(TransportConfig()) as session:
+        stand_in = StandIn(session, keys, lambda n, r, q: q.reply(q.key_expr, encode(BmsReply(
+            request_id=r.request_id, ok=True, stamp=now[0], state=BmsState(stamp=now[0])))))
+        lockstep = BmsClient(session, keys, "g1_0", KEY, lambda: now[0], state_dir=tmp_path, lockstep=True)
+        free = BmsClient(session, keys, "g1_1", KEY, lambda: now[0], state_dir=tmp_path)
+        try:
+            assert lockstep.state() is None
+            for stamp in (1.0, 2.0):  # the simulator's state of this very tick is the last
+                session.put(keys.bms_state, encode(BmsState(stamp=stamp)))
+            _wait(lambda: free.state() is not None and free.state().stamp == 2.0, "no BmsState heard")
+            assert lockstep.state().stamp == 1.0
+            assert lockstep.request("status").ok and lockstep.state().stamp == 2.0  # its own reply counts
+            now[0] = 2.05
+            session.put(keys.bms_state, b"not a state")  # dropped, counted
+            _wait(lambda: free.drops.count == 1, "the bad state was not dropped")
+            assert lockstep.state().stamp == 2.0
+        finally:
+            lockstep.close()
+            free.close()
+            stand_in.close()
 
 
 def test_bad_arguments_are_refused_before_sending(tmp_path: Path) -> None:
