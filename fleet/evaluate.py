@@ -1,4 +1,7 @@
-"""Trials that reproduce the paper's tables: `python -m fleet.evaluate detection --seeds A-B --out DIR`.
+"""Trials that reproduce the paper's tables: `python -m fleet.evaluate detection|scenarios --seeds A-B --out DIR`.
+
+scenarios: seeded end-to-end trials of the whole fleet, scored against the simulator's ground
+truth (fleet/evaluate_scenarios.py, docs/EVALUATION.md).
 
 detection: renders held-out data sets from the given seeds (RGB-D frames with fires, smoke,
 workers and intruders; thermal views before and after valve faults; the roster's enrolment
@@ -18,6 +21,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from fleet import evaluate_scenarios
 from fleet.dataset import parse_seeds, render_detection, render_reid, render_thermal
 from fleet.scoring import HAZARD_TYPES, Counts, score_detection, score_thermal
 from shared.datasets import Dataset, read_jsonl
@@ -115,12 +119,15 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--samples", type=int, default=400, help="RGB-D frames to render (default 400)")
     d.add_argument("--thermal-samples", type=int, default=200, help="thermal views (default 200)")
     d.add_argument("--scorer", default=DEFAULT_SCORER, help="command that writes predictions (default: the robot's perception)")
+    evaluate_scenarios.add_parser(sub)
     return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.trial == "scenarios":
+        return evaluate_scenarios.main(args, parser)
     if args.samples < 1 or args.thermal_samples < 1:
         parser.error("--samples and --thermal-samples must be at least 1")
     args.out.mkdir(parents=True, exist_ok=True)

@@ -14,8 +14,21 @@ import pytest
 
 from fleet.hazards.manager import Hazards
 from fleet.hazards.people import PersonSpec
-from fleet.scenarios import FireEvent, PersonEvent, Scenario, ValveFaultEvent, intruder_appearance
-from fleet.truth import TRUTH_SCHEMA, WARNING_RISE_C, TruthError, TruthLog, parse_truth, read_truth
+from fleet.scenarios import (
+    FireEvent,
+    PersonEvent,
+    Scenario,
+    ValveFaultEvent,
+    intruder_appearance,
+)
+from fleet.truth import (
+    TRUTH_SCHEMA,
+    WARNING_RISE_C,
+    TruthError,
+    TruthLog,
+    parse_truth,
+    read_truth,
+)
 from fleet.world import build_world
 from shared.facility import parse_facility
 from tests.fleet.rooms import WALLED_ROOM
@@ -162,25 +175,25 @@ def test_parsed_back_into_hazards(lines: list[dict], tmp_path: Path) -> None:
     assert p == pytest.approx(((a[0] + b[0]) / 2, (a[1] + b[1]) / 2))
 
 
+def _header(**change: object) -> str:
+    return json.dumps({"t": 0, "event": "run", "schema": TRUTH_SCHEMA, "facility": "f", "scenario": "s", "seed": 0,
+                       "robots": [], **change}) + "\n"
+
+
 @pytest.mark.parametrize(("text", "error"), [
     ("", "no run header"),
     ('{"t": 0, "event": "end"}\n', "header must come first"),
-    (f'{{"t": 0, "event": "run", "schema": "{TRUTH_SCHEMA}", "facility": "f", "scenario": "s", "seed": 0, '
-     '"robots": []}\n{"t": 1, "event": "fire_out"}\n', "lacks 'id'"),
-    (f'{{"t": 0, "event": "run", "schema": "other/9", "facility": "f", "scenario": "s", "seed": 0, '
-     '"robots": []}\n', "schema"),
-    (f'{{"t": 0, "event": "run", "schema": "{TRUTH_SCHEMA}", "facility": "f", "scenario": "s", "seed": 0, '
-     '"robots": []}\n{"t": 5, "event": "fire_out", "id": "f"}\n{"t": 4, "event": "fire_out", "id": "f"}\n',
+    (_header() + '{"t": 1, "event": "fire_out"}\n', "lacks 'id'"),
+    (_header(schema="other/9"), "schema"),
+    (_header() + '{"t": 5, "event": "fire_out", "id": "f"}\n{"t": 4, "event": "fire_out", "id": "f"}\n',
      "not before the previous"),
-    (f'{{"t": 0, "event": "run", "schema": "{TRUTH_SCHEMA}", "facility": "f", "scenario": "s", "seed": 0, '
-     '"robots": []}\n{"t": 1, "event": "injected", "hazard": "flood", "id": "x", "position": [0, 0], '
-     '"zone": null}\n', "flood"),
-    (f'{{"t": 0, "event": "run", "schema": "{TRUTH_SCHEMA}", "facility": "f", "scenario": "s", "seed": 0, '
-     '"robots": []}\n{"t": 1, "event": "detectable", "hazard": "fire", "id": "x", "position": [0]}\n', "[x, y]"),
+    (_header() + '{"t": 1, "event": "injected", "hazard": "flood", "id": "x", "position": [0, 0], "zone": null}\n',
+     "flood"),
+    (_header() + '{"t": 1, "event": "detectable", "hazard": "fire", "id": "x", "position": [0]}\n', "[x, y]"),
     ('{"t": 0, "event": "run"\n', "not JSON"),
     ('{"t": 0, "event": "quake"}\n', "unknown event"),
-    (f'{{"t": 0, "event": "run", "schema": "{TRUTH_SCHEMA}", "facility": "f", "scenario": "s", "seed": true, '
-     '"robots": []}\n', "seed"),
+    (_header(seed=True), "seed"),
+    (_header() + '{"t": 9, "event": "end"}\n{"t": 9, "event": "fire_out", "id": "f"}\n', "after the end line"),
 ])
 def test_malformed_truth_is_refused_with_the_line(text: str, error: str) -> None:
     with pytest.raises(TruthError, match=re.escape(error)):
