@@ -1,0 +1,133 @@
+"""The planner's intruder protocol (the paper's Scenario 3 response).
+
+Detect, re-identify, apply the zone and hours rule (a person it allows ends the response as
+a false alarm), approach to a few metres (another way round when the direct one is blocked),
+challenge them verbally, ask the control center for a perimeter, alert security, then keep
+tracking: every few seconds look again, update the perimeter with the intruder's position and
+follow. Security takes over after HANDOVER_S; a person lost for LOST_S ends it too.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+from robot_agent.decision.context import XY, Incident
+from robot_agent.decision.reasoners.base import Call, Decision, Finish, Wait
+from robot_agent.decision.reasoners.history import History
+from robot_agent.decision.reasoners.moves import LOCOMOTION, approach, fmt
+
+APPROACH_M = 3.0
+RECHECK_S = 5.0
+LOST_S = 30.0
+HANDOVER_S = 120.0
+"""Tracking time after security was alerted before the response hands over to them."""
+CHALLENGE_AFTER_S = 45.0
+"""A person the robot cannot get near is challenged from where it is after this long."""
+SAME_PERSON_M = 4.0
+FACE_WITHIN = math.radians(25.0)
+"""Turn to a tracked person once they are this far off the camera's axis."""
+DETECT = "perception_person_detect"
+ALERT = "actuation_alert"
+THREAT = "reasoning_intruder_threat"
+CHALLENGE = ("This is a restricted area and you are not authorised to be here. "
+             "Stay where you are and identify yourself; security has been called.")
+
+
+def sightings(h: History, inc: Incident) -> list[tuple[float, Mapping[str, Any]]]:
+    """(stamp, person row) of the intruder in every look, following them across track ids."""
+    out: list[tuple[float, Mapping[str, Any]]] = []
+    tid, last = inc.track_id, inc.xy
+    for step in h.calls(DETECT):
+        if not step.ok:
+            continue
+        rows = step.data["people"]
+        row = next((r for r in rows if r["track_id"] == tid), None) or _nearest(rows, last)
+        if row is not None:
+            tid, last = row["track_id"], (row["position"][0], row["position"][1])
+            out.append((step.stamp, row))
+    return out
+
+
+def _nearest(rows: list[Mapping[str, Any]], xy: XY) -> Mapping[str, Any] | None:
+    def gap(r: Mapping[str, Any]) -> float:
+        return ((r["position"][0] - xy[0]) ** 2 + (r["position"][1] - xy[1]) ** 2) ** 0.5
+    near = [r for r in rows if gap(r) <= SAME_PERSON_M]
+    return min(near, key=gap, default=None)
+
+
+def respond(h: History, inc: Incident, now: float) -> Decision:
+    look = h.last(DETECT, fresh=True)
+    if look is None:
+        return Call("Where is the person now?", DETECT, {})
+    seen = sightings(h, inc)
+    person = seen[-1][1] if seen and seen[-1][0] == look.stamp else None
+    if person is None:
+        return _lost(h, inc, seen, now)
+    tid, where = person["track_id"], (person["position"][0], person["position"][1])
+    reid = h.data("perception_person_reid", track_id=tid)
+    if reid is None and not h.tried("perception_person_reid", track_id=tid) or \
+            reid is not None and not reid["identified"] and not h.tried("perception_person_reid", fresh=True, track_id=tid):
+        return Call(f"Who is {tid}? Match them against the personnel database.", "perception_person_reid",
+                    {"track_id": tid})
+    if reid and reid["known"] and not h.tried("knowledge_personnel_db", person_id=reid["person_id"]):
+        return Call(f"{reid['person_id']} matched: look them up.", "knowledge_personnel_db",
+                    {"person_id": reid["person_id"]})
+    if person["zone"] and not h.tried("knowledge_access_rules", zone_id=person["zone"]):
+        return Call(f"Who may be in {person['zone']}, and when?", "knowledge_access_rules", {"zone_id": person["zone"]})
+    threat = h.last(THREAT, track_id=tid)
+    if threat is None or (reid and reid["identified"] and threat.ok and not threat.data["identified"]):
+        return Call("Apply the zone and hours rule.", THREAT, {"track_id": tid})
+    if threat.ok and not threat.data["intruder"]:
+        return _cleared(h, threat.data)
+    move = approach(h, where, tuple(look.data["robot"][:2]), APPROACH_M, "Approach for a verbal challenge")
+    near = isinstance(move, str)
+    if not h.tried("actuation_speaker"):
+        if near or now - inc.opened_at >= CHALLENGE_AFTER_S:
+            return Call(f"Challenge them ({move if near else 'I cannot get nearer'}).", "actuation_speaker",
+                        {"text": CHALLENGE})
+        return move
+    if not h.tried(ALERT, to="perimeter"):
+        return _perimeter(tid, "Ask the control center for a perimeter around them: other robots close the exits.")
+    if not h.tried(ALERT, to="security"):
+        zone = person["zone"] or "the plant"
+        return Call("Alert human security: they decide what happens next.", ALERT,
+                    {"to": "security", "text": f"Intruder in {zone} at {fmt(where)}, challenged by the robot; "
+                                               f"{threat.data.get('reason', '') if threat.ok else ''}".strip()})
+    alerted = h.last(ALERT, to="security").stamp
+    if now - alerted >= HANDOVER_S:
+        return Finish(f"Tracked them for {HANDOVER_S:g} s since security was alerted: security has it.", "handed_over")
+    if not h.tried(ALERT, fresh=True, to="perimeter"):
+        return _perimeter(tid, f"Keep the perimeter on them: they are at {fmt(where)}.")
+    if not near:
+        return move
+    robot = look.data["robot"]
+    off = math.atan2(where[1] - robot[1], where[0] - robot[0]) - robot[2]
+    if abs((off + math.pi) % (2 * math.pi) - math.pi) > FACE_WITHIN and not h.tried(LOCOMOTION, fresh=True, action="face"):
+        return Call(f"Turn to keep them in view at {fmt(where)}.", LOCOMOTION, {"action": "face", "x": where[0], "y": where[1]})
+    return Wait(f"Keep tracking them; look again in {RECHECK_S:g} s.", RECHECK_S)
+
+
+def _perimeter(tid: str, thought: str) -> Call:
+    return Call(thought, ALERT, {"to": "perimeter", "track_id": tid, "text": "intruder position update"})
+
+
+def _lost(h: History, inc: Incident, seen: list[tuple[float, Mapping[str, Any]]], now: float) -> Decision:
+    last_t, last_xy = (seen[-1][0], tuple(seen[-1][1]["position"])) if seen else (inc.opened_at, inc.xy)
+    if now - last_t >= LOST_S:
+        if not h.tried(ALERT, to="security"):
+            return Call(f"Lost them {now - last_t:.0f} s ago near {fmt(last_xy)}: tell security.", ALERT,
+                        {"to": "security", "text": f"Intruder last seen at {fmt(last_xy)}; the robot lost them."})
+        return Finish(f"Lost the person for {now - last_t:.0f} s; security knows.", "handed_over")
+    if not h.tried(LOCOMOTION, fresh=True, action="face"):
+        return Call(f"Not in sight: turn to where they were, {fmt(last_xy)}.", LOCOMOTION,
+                    {"action": "face", "x": last_xy[0], "y": last_xy[1]})
+    return Wait(f"Look for them again in {RECHECK_S:g} s.", RECHECK_S)
+
+
+def _cleared(h: History, threat: Mapping[str, Any]) -> Decision:
+    if not h.tried(ALERT, to="operators"):
+        return Call(f"The rule allows them ({threat['reason']}): tell the operators the alert was a false alarm.",
+                    ALERT, {"to": "operators", "text": f"Person in {threat['zone']} is allowed: {threat['reason']}."})
+    return Finish(f"Not an intruder: {threat['reason']}.", "false_alarm")
