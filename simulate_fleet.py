@@ -73,6 +73,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--reasoner", choices=REASONERS, default="planner", help="every robot's reasoner")
     p.add_argument("--truth", type=Path, default=None, metavar="PATH.jsonl",
                    help="the simulator writes its ground-truth event log here (for scoring)")
+    p.add_argument("--actuator-fault-rate", type=float, default=0.0, metavar="P",
+                   help="probability that each actuator the scenario's hazards call for fails (0..1)")
     p.add_argument("--listen", default=None, metavar="ENDPOINT",
                    help="router endpoint, e.g. tcp/127.0.0.1:7447 (default: a free loopback port)")
     p.add_argument("--site", default="default")
@@ -91,6 +93,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
             TransportConfig(mode="router", listen=(args.listen,))
     except (FacilityError, ValueError) as exc:
         p.error(str(exc))
+    if not 0.0 <= args.actuator_fault_rate <= 1.0:
+        p.error(f"--actuator-fault-rate must be 0..1, got {args.actuator_fault_rate}")
     if args.truth is not None and not args.truth.resolve().parent.is_dir():
         p.error(f"--truth {args.truth}: no such folder")
     if args.robots > len(facility.docks):
@@ -152,6 +156,8 @@ def children(args: argparse.Namespace, endpoint: str, run_dir: Path, personnel: 
         sim.append("--no-cameras")
     if args.truth is not None:
         sim += ["--truth", str(args.truth.resolve())]  # the simulator runs in the repo folder
+    if args.actuator_fault_rate:
+        sim += ["--actuator-fault-rate", str(args.actuator_fault_rate)]
     # Each simulated robot starts fresh: its own alert outbox and thermal baselines, in the run's folder.
     perception = ["--personnel-db", str(personnel)] if personnel else ["--no-perception"]
     if args.sync:
@@ -246,7 +252,8 @@ def main(argv: list[str] | None = None) -> int:
                 "facility": load_facility(args.facility).name, "scenario": args.scenario,
                 "seed": args.seed, "sync": args.sync, "duration": args.duration,
                 "robot_count": args.robots, "locomotion": args.locomotion, "reasoner": args.reasoner,
-                "truth": None if args.truth is None else str(args.truth), "crashed": crashed,
+                "truth": None if args.truth is None else str(args.truth),
+                "actuator_fault_rate": args.actuator_fault_rate, "crashed": crashed,
             })
             recorder.close()
             wall = time.monotonic() - started

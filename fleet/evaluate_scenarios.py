@@ -80,12 +80,14 @@ class RunSettings:
         robots: robots per trial.
         duration: simulated seconds per trial; None: DURATION_S of its scenario.
         timeout_s: wall seconds after which a trial is stopped (and scores a failure).
+        actuator_fault_rate: probability that each actuator a trial's hazard calls for fails.
         extra: further simulate_fleet.py flags, e.g. ["--no-cameras"].
     """
 
     robots: int = 3
     duration: float | None = None
     timeout_s: float = TRIAL_TIMEOUT_S
+    actuator_fault_rate: float = 0.0
     extra: tuple[str, ...] = ()
 
     def duration_of(self, scenario: str) -> float:
@@ -97,7 +99,8 @@ def trial_command(trial: Trial, folder: Path, settings: RunSettings) -> list[str
     return [sys.executable, str(SIMULATE_FLEET), "--headless", "--sync", "--scenario", trial.scenario,
             "--seed", str(trial.seed), "--reasoner", trial.reasoner, "--robots", str(settings.robots),
             "--duration", str(settings.duration_of(trial.scenario)), "--site", f"eval_{trial.name}",
-            "--report", str(folder / "report.json"), "--truth", str(folder / "truth.jsonl"), *settings.extra]
+            "--report", str(folder / "report.json"), "--truth", str(folder / "truth.jsonl"),
+            "--actuator-fault-rate", str(settings.actuator_fault_rate), *settings.extra]
 
 
 def run_trial(trial: Trial, out: Path, settings: RunSettings) -> TrialScore:
@@ -112,12 +115,15 @@ def run_trial(trial: Trial, out: Path, settings: RunSettings) -> TrialScore:
                                 start_new_session=True)
         try:
             proc.wait(settings.timeout_s)
+            timed_out = False
         except subprocess.TimeoutExpired:
             _stop_group(proc)
+            timed_out = True
     score = score_files(trial, folder / "report.json", folder / "truth.jsonl")
-    if proc.returncode != 0 and not any("crashed" in r for r in score.reasons):
+    if timed_out or (proc.returncode != 0 and not any(r.startswith("crashed") for r in score.reasons)):
         score.outcome = "failure"
-        score.reasons.insert(0, f"simulate_fleet.py exited with {proc.returncode} (see {folder / 'log.txt'})")
+        score.reasons.insert(0, f"timed out ({settings.timeout_s:g} s wall)" if timed_out else
+                             f"simulate_fleet.py failed (exit {proc.returncode}, see {folder / 'log.txt'})")
     score.wall_s = round(time.monotonic() - started, 1)
     return score
 
@@ -278,6 +284,7 @@ def evaluate(trials: Sequence[Trial], out: Path, settings: RunSettings, jobs: in
         "seeds": list(seeds), "scenarios": sorted({t.scenario for t in trials}, key=SCENARIO_NAMES.index),
         "reasoners": sorted({t.reasoner for t in trials}, key=REASONERS.index), "robots": settings.robots,
         "durations_s": {sc: settings.duration_of(sc) for sc in SCENARIO_NAMES}, "jobs": jobs,
+        "actuator_fault_rate": settings.actuator_fault_rate,
         "wall_s": round(time.monotonic() - started, 1),
         "limits": {"detect_s": DETECT_LIMIT_S, "too_late_s": TOO_LATE_S, "position_m": POSITION_TOLERANCE_M,
                    "challenge_range_m": CHALLENGE_RANGE_M, "track_gap_s": TRACK_GAP_S},
@@ -309,6 +316,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="simulated seconds per trial (default per scenario: " + ", ".join(
                        f"{k} {v:g}" for k, v in DURATION_S.items()) + ")")
     s.add_argument("--trial-timeout", type=float, default=TRIAL_TIMEOUT_S, help="wall seconds per trial at most")
+    s.add_argument("--actuator-fault-rate", type=float, default=0.0, metavar="P",
+                   help="probability that each actuator a hazard calls for fails (offline suppression, a valve "
+                        "that ignores the BMS), for the planner's alternatives (default 0)")
     s.add_argument("--no-cameras", action="store_true", help="simulate without cameras (nothing will be detected)")
 
 
@@ -339,9 +349,12 @@ def main(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         parser.error("--duration must be > 0 simulated seconds")
     if not args.trial_timeout > 0:
         parser.error("--trial-timeout must be > 0")
+    if not 0.0 <= args.actuator_fault_rate <= 1.0:
+        parser.error("--actuator-fault-rate must be 0..1")
     seeds = args.seeds[:trials_per]
     trials = [Trial(sc, seed, r) for sc in scenarios for r in reasoners for seed in seeds]
     settings = RunSettings(robots=args.robots, duration=args.duration, timeout_s=args.trial_timeout,
+                           actuator_fault_rate=args.actuator_fault_rate,
                            extra=("--no-cameras",) if args.no_cameras else ())
     args.out.mkdir(parents=True, exist_ok=True)
     results = evaluate(trials, args.out, settings, args.jobs, seeds)

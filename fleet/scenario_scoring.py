@@ -149,7 +149,7 @@ def score_trial(trial: Trial, report: dict, truth: Truth) -> TrialScore:
                           for s in r["steps"]]
     crashed = report["crashed"]
     if crashed:
-        score.reasons.append("crashed: " + ", ".join(map(str, crashed)))
+        score.reasons.append(f"crashed ({', '.join(map(str, crashed))})")
         return score
     ours = [h for h in hazards if h.hazard == trial.scenario]
     if not ours:
@@ -176,9 +176,9 @@ def score_trial(trial: Trial, report: dict, truth: Truth) -> TrialScore:
     if responses:
         score.reasoning = float(responses[0]["reasoning_ms"]) / 1000.0
         score.navigation = float(responses[0]["navigation_s"])
-    end = truth.end if truth.end is not None else score.sim_time
+    case = _Case(hazard, truth, report, ids, responses, truth.end if truth.end is not None else score.sim_time)
     outcome = {"fire": _fire_outcome, "thermal": _thermal_outcome, "intruder": _intruder_outcome}[trial.scenario]
-    actuated, done, missing = outcome(hazard, report, ids, responses, end)
+    actuated, done, missing = outcome(case)
     if actuated is not None and done is not None:
         score.intervention = max(0.0, done - actuated)
     score.reasons += missing
@@ -186,20 +186,41 @@ def score_trial(trial: Trial, report: dict, truth: Truth) -> TrialScore:
     return score
 
 
+@dataclass(frozen=True)
+class _Case:
+    """What an outcome rule looks at: the hazard, the run, the correct alerts and their responses."""
+
+    hazard: HazardTruth
+    truth: Truth
+    report: dict
+    alert_ids: set[str]
+    responses: list[dict]
+    end: float
+
+    def notified(self, channel: str) -> list[float]:
+        """Times of the notifications on `channel` about the correct alerts."""
+        return [n["time"] for inc in self.report["incidents"] for n in inc["notifications"]
+                if n["channel"] == channel and n["alert"] in self.alert_ids]
+
+
+Outcome = tuple[float | None, float | None, list[str]]
+"""An outcome rule's answer: first actuation, outcome reached (None if not), what was missing."""
+
+
 def _miss_reason(alerts: list[dict], hazard: HazardTruth) -> str:
     after = [a for a in alerts if a["time"] >= hazard.injected]
     near = [a for a in after if math.dist(a["position"], hazard.position_at(a["time"])) <= POSITION_TOLERANCE_M]
     if near:
-        return f"alerted wrongly: {near[0]['hazard']} at the {hazard.hazard}'s place"
+        return f"alerted wrongly ({near[0]['hazard']} at the {hazard.hazard}'s place)"
     same = [a for a in after if a["hazard"] in ALERT_HAZARDS[hazard.hazard]]
     if same:
         off = min(math.dist(a["position"], hazard.position_at(a["time"])) for a in same)
-        return f"alerted wrongly: {hazard.hazard} alert {off:.1f} m off"
-    return "missed: no alert"
+        return f"alerted wrongly ({hazard.hazard} alert {off:.1f} m off)"
+    return "missed (no alert)"
 
 
-def _fire_outcome(hazard: HazardTruth, report: dict, ids: set[str], responses: list[dict],
-                  end: float) -> tuple[float | None, float | None, list[str]]:
+def _fire_outcome(case: _Case) -> Outcome:
+    hazard = case.hazard
     hits = [t for t in (hazard.time_of("suppressed"), hazard.time_of("isolated")) if t is not None]
     actuated = min(hits) if hits else None
     out = hazard.time_of("fire_out")
@@ -208,16 +229,19 @@ def _fire_outcome(hazard: HazardTruth, report: dict, ids: set[str], responses: l
         missing.append("fire not out by the end of the trial")
     elif actuated is None or actuated > out:
         missing.append("fire burned out without suppression or isolation")
-    inside = [e.fields["robots_in_zone"] for e in hazard.events if e.event == "suppressed"]
-    if any(inside):
-        missing.append("unsafe: " + ", ".join(inside[0]) + " inside the discharge zone")
+    inside = next((e.fields["robots_in_zone"] for e in hazard.events if e.event == "suppressed"
+                   and e.fields["robots_in_zone"]), None)
+    if inside:
+        missing.append(f"unsafe ({', '.join(inside)} inside the discharge zone)")
     return actuated, out, missing
 
 
-def _thermal_outcome(hazard: HazardTruth, report: dict, ids: set[str], responses: list[dict],
-                     end: float) -> tuple[float | None, float | None, list[str]]:
-    reset, normal = hazard.time_of("valve_reset"), hazard.time_of("valve_normal")
+def _thermal_outcome(case: _Case) -> Outcome:
+    reset, normal = case.hazard.time_of("valve_reset"), case.hazard.time_of("valve_normal")
     missing = []
+    if case.truth.failed(case.hazard.id):  # a valve that ignores the BMS: maintenance must come
+        called = min(case.notified("maintenance"), default=None)
+        return called, called, [] if called is not None else ["valve not responding and maintenance not called"]
     if reset is None:
         missing.append("valve not reset")
     elif normal is None:
@@ -225,25 +249,33 @@ def _thermal_outcome(hazard: HazardTruth, report: dict, ids: set[str], responses
     return reset, normal, missing
 
 
-def _intruder_outcome(hazard: HazardTruth, report: dict, ids: set[str], responses: list[dict],
-                      end: float) -> tuple[float | None, float | None, list[str]]:
-    incidents = report["incidents"]
-    security = [n["time"] for inc in incidents for n in inc["notifications"]
-                if n["channel"] == "security" and n["alert"] in ids]
-    sightings = [s for inc in incidents for s in inc["sightings"] if s["alert"] in ids]
-    challenges = [s["time"] for r in responses for s in r["speech"]
+def _intruder_outcome(case: _Case) -> Outcome:
+    hazard = case.hazard
+    security = case.notified("security")
+    sightings = [s for inc in case.report["incidents"] for s in inc["sightings"] if s["alert"] in case.alert_ids]
+    challenges = [s["time"] for r in case.responses for s in r["speech"]
                   if s["position"] and math.dist(s["position"], hazard.position_at(s["time"])) <= CHALLENGE_RANGE_M]
     steps = {"security not notified": min(security, default=None),
              "no perimeter requested": min((s["first"] for s in sightings), default=None),
              f"no challenge spoken within {CHALLENGE_RANGE_M:g} m": min(challenges, default=None)}
     missing = [what for what, t in steps.items() if t is None]
-    gone = hazard.time_of("left")
-    until = min(gone, end) if gone is not None else end
+    until = _restricted_until(hazard, case.end)
     last = max((s["last"] for s in sightings), default=until)
     if last < until - TRACK_GAP_S:
-        missing.append(f"lost track {until - last:.0f} s before it " + ("left" if gone is not None else "ended"))
+        missing.append(f"lost track ({until - last:.0f} s before the intruder left or the trial ended)")
     times = [t for t in steps.values() if t is not None]
     return (min(times) if times else None), (max(times) if len(times) == len(steps) else None), missing
+
+
+def _restricted_until(hazard: HazardTruth, end: float) -> float:
+    """When the intruder was last in a restricted zone: the trial's end if it still was then."""
+    inside: set[str] = set()
+    left_at = None
+    for e in hazard.events:
+        if e.event in ("zone_entered", "zone_left") and e.fields["restricted"]:
+            (inside.add if e.event == "zone_entered" else inside.discard)(e.fields["zone"])
+            left_at = None if inside else e.t
+    return min(end, left_at) if left_at is not None else end
 
 
 def score_files(trial: Trial, report_path: Path, truth_path: Path) -> TrialScore:
@@ -252,6 +284,6 @@ def score_files(trial: Trial, report_path: Path, truth_path: Path) -> TrialScore
         report = json.loads(report_path.read_text(encoding="utf-8"))
         return score_trial(trial, report, read_truth(truth_path))
     except (OSError, json.JSONDecodeError, TruthError, ReportError) as exc:
-        return TrialScore(trial.scenario, trial.seed, trial.reasoner, reasons=[f"unscorable: {exc}"])
+        return TrialScore(trial.scenario, trial.seed, trial.reasoner, reasons=[f"unscorable ({exc})"])
 
 

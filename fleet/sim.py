@@ -449,8 +449,10 @@ def run(config: SimConfig, transport: TransportConfig, stop: threading.Event) ->
     try:
         if config.truth is not None:
             try:
+                faults = {"suppression_offline": sim.actuators.offline,
+                          "valves_unresponsive": sim.actuators.unresponsive}
                 sim.truth = TruthLog.open(Path(config.truth), facility, config.scenario, config.seed,
-                                          list(sim.robot_ids))
+                                          sim.robot_ids, faults)
             except OSError as exc:
                 raise RuntimeError(f"--truth {config.truth}: {exc.strerror}") from None
             sim.observe_truth()

@@ -3,7 +3,8 @@
 `TruthLog.observe(t, hazards, robots)` runs after every control tick, compares the hazards with
 the previous tick and writes one JSON line per change, stamped with simulation time:
 
-  run            the header: schema, facility, scenario, seed, robot ids
+  run            the header: schema, facility, scenario, seed, robot ids, and the actuators
+                 failed for the whole run (suppression systems offline, valves not responding)
   injected       a hazard appeared: a fire ignited, a valve stuck, an intruder walked in
   detectable     a robot could now see it: a fire's flames show (stage 2, growth), a stuck
                  valve's hot spot exceeds the warning band, an intruder is in a restricted zone
@@ -27,7 +28,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -46,7 +47,7 @@ HAZARD_KINDS = ("fire", "thermal", "intruder")
 
 _OPT_STR = (str, type(None))
 EVENT_FIELDS: dict[str, dict[str, Any]] = {
-    "run": {"schema": str, "facility": str, "scenario": str, "seed": int, "robots": list},
+    "run": {"schema": str, "facility": str, "scenario": str, "seed": int, "robots": list, "actuator_faults": dict},
     "injected": {"hazard": str, "id": str, "position": list, "zone": _OPT_STR},
     "detectable": {"hazard": str, "id": str, "position": list},
     "fire_stage": {"id": str, "stage": int},
@@ -100,8 +101,8 @@ class _IntruderSeen:
 class TruthLog:
     """Writes the ground-truth event log of one run, one JSON object per line."""
 
-    def __init__(self, out: IO[str], facility: Facility, scenario: str, seed: int,
-                 robots: list[str]) -> None:
+    def __init__(self, out: IO[str], facility: Facility, scenario: str, seed: int, robots: Sequence[str],
+                 actuator_faults: Mapping[str, Sequence[str]] | None = None) -> None:
         """Start a log on an open text stream and write its header.
 
         Args:
@@ -110,6 +111,8 @@ class TruthLog:
             scenario: the scenario name.
             seed: the run's seed.
             robots: the robot ids.
+            actuator_faults: actuator ids failed for the whole run, by kind
+                ("suppression_offline", "valves_unresponsive"); None: none.
         """
         self._out = out
         self._facility = facility
@@ -117,12 +120,14 @@ class TruthLog:
         self._valves: dict[str, _ValveSeen] = {}
         self._intruders: dict[str, _IntruderSeen] = {}
         self._write(0.0, "run", schema=TRUTH_SCHEMA, facility=facility.name, scenario=scenario, seed=seed,
-                    robots=list(robots))
+                    robots=list(robots),
+                    actuator_faults={k: sorted(v) for k, v in sorted((actuator_faults or {}).items())})
 
     @classmethod
-    def open(cls, path: Path, facility: Facility, scenario: str, seed: int, robots: list[str]) -> TruthLog:
-        """A log writing to a new file at `path` (its folder must exist)."""
-        return cls(path.open("w", encoding="utf-8"), facility, scenario, seed, robots)
+    def open(cls, path: Path, facility: Facility, scenario: str, seed: int, robots: Sequence[str],
+             actuator_faults: Mapping[str, Sequence[str]] | None = None) -> TruthLog:
+        """A log writing to a new file at `path` (its folder must exist); arguments as the constructor's."""
+        return cls(path.open("w", encoding="utf-8"), facility, scenario, seed, robots, actuator_faults)
 
     def _write(self, t: float, event: str, **fields: Any) -> None:
         self._out.write(json.dumps({"t": round(t, 3), "event": event, **fields}) + "\n")
@@ -292,7 +297,7 @@ class Truth:
     """A parsed truth log.
 
     Attributes:
-        header: the run line's fields (facility, scenario, seed, robots).
+        header: the run line's fields (facility, scenario, seed, robots, actuator_faults).
         events: every other line, in file order.
         end: simulation time of the end line, None if the run was cut short.
     """
@@ -300,6 +305,10 @@ class Truth:
     header: dict[str, Any]
     events: tuple[TruthEvent, ...]
     end: float | None
+
+    def failed(self, actuator_id: str) -> bool:
+        """Whether the actuator (a suppression system, a valve) was failed for the whole run."""
+        return any(actuator_id in ids for ids in self.header["actuator_faults"].values())
 
     def hazards(self) -> list[HazardTruth]:
         """Every injected hazard with its events, in injection order."""
@@ -357,6 +366,9 @@ def parse_truth(text: str, source: str = "truth") -> Truth:
         if event == "run":
             if obj["schema"] != TRUTH_SCHEMA:
                 raise TruthError(f"{where}: schema {obj['schema']!r}, expected {TRUTH_SCHEMA!r}")
+            if not all(isinstance(v, list) and all(isinstance(i, str) for i in v)
+                       for v in obj["actuator_faults"].values()):
+                raise TruthError(f"{where}: actuator_faults must map kinds to lists of ids")
             header = obj
         elif event == "end":
             end = float(t)

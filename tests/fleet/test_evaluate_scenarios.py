@@ -25,7 +25,7 @@ def _scores() -> list[ev.TrialScore]:
     return [ev.TrialScore("fire", 0, "planner", "success", decisions_ms=[1.0, 2.0], **good),
             ev.TrialScore("fire", 1, "planner", "partial", reasons=["late alert (40.0 s > 30 s)"],
                           **{**good, "detection": 40.0}),
-            ev.TrialScore("fire", 0, "rule", "failure", reasons=["missed: no alert"]),
+            ev.TrialScore("fire", 0, "rule", "failure", reasons=["missed (no alert)"]),
             ev.TrialScore("fire", 1, "rule", "success", decisions_ms=[0.1], **good)]
 
 
@@ -53,6 +53,7 @@ def test_summary_tables_and_plots(tmp_path: Path) -> None:
     (["--trials", "5"], "--trials must be 1..2"),
     (["--jobs", "0"], "--jobs must be"),
     (["--duration", "-1"], "--duration must be > 0"),
+    (["--actuator-fault-rate", "1.5"], "--actuator-fault-rate must be 0..1"),
 ])
 def test_bad_flags_are_refused(argv: list[str], message: str, tmp_path: Path,
                                capsys: pytest.CaptureFixture[str]) -> None:
@@ -66,12 +67,14 @@ def test_reasoners_agree_with_the_launcher_and_the_agent() -> None:
 
 
 def test_trial_command_isolates_each_trial(tmp_path: Path) -> None:
-    cmd = ev.trial_command(ev.Trial("thermal", 7, "rule"), tmp_path, ev.RunSettings(robots=2))
+    settings = ev.RunSettings(robots=2, actuator_fault_rate=0.2)
+    cmd = ev.trial_command(ev.Trial("thermal", 7, "rule"), tmp_path, settings)
     assert cmd[:2] == [sys.executable, str(REPO / "simulate_fleet.py")]
     flags = dict(zip(cmd, cmd[1:]))
     assert "--sync" in cmd and "--headless" in cmd and "--listen" not in cmd  # a free port per trial
     assert flags["--site"] == "eval_thermal-rule-7" and flags["--duration"] == "420.0"
     assert flags["--truth"] == str(tmp_path / "truth.jsonl") and flags["--reasoner"] == "rule"
+    assert flags["--actuator-fault-rate"] == "0.2" and flags["--robots"] == "2"
 
 
 # ---------------------------------------------------------------- the real fleet
@@ -87,7 +90,7 @@ def test_one_real_sync_trial_end_to_end(tmp_path: Path) -> None:
     results = json.loads((out / "results.json").read_text())
     (trial,) = results["trials"]
     assert trial["scenario"] == "intruder" and trial["seed"] == 1 and trial["hazard"] == "intruder_0"
-    assert not any(r.startswith(("unscorable", "crashed", "simulate_fleet.py exited")) for r in trial["reasons"])
+    assert not any(r.startswith(("unscorable", "crashed", "simulate_fleet.py failed", "timed out")) for r in trial["reasons"])
     assert trial["outcome"] in ev.OUTCOMES and trial["sim_time"] == 25.0
     report = json.loads((out / "trials" / "intruder-planner-1" / "report.json").read_text())
     assert report["finished"] and report["reasoner"] == "planner" and report["crashed"] == []

@@ -42,9 +42,10 @@ FIRE_XY = (10.0, 5.0)
 # ---------------------------------------------------------------- scripted runs
 
 
-def _truth(*events: tuple[float, str, dict[str, Any]], end: float = END) -> str:
+def _truth(*events: tuple[float, str, dict[str, Any]], end: float = END,
+           faults: dict[str, list[str]] | None = None) -> str:
     lines = [{"t": 0.0, "event": "run", "schema": TRUTH_SCHEMA, "facility": "default", "scenario": "s",
-              "seed": 0, "robots": ["g1_0"]}]
+              "seed": 0, "robots": ["g1_0"], "actuator_faults": faults or {}}]
     lines += [{"t": t, "event": e, **f} for t, e, f in sorted(events, key=lambda x: x[0])]
     lines.append({"t": end, "event": "end"})
     return "".join(json.dumps(x) + "\n" for x in lines)
@@ -153,7 +154,7 @@ def test_a_late_alert_is_partial_and_a_too_late_one_a_failure(session: zenoh.Ses
 
 def test_a_miss_a_wrong_type_and_a_wrong_place_are_failures(session: zenoh.Session) -> None:
     missed = _score(session, "fire", lambda s: None, _fire_truth())
-    assert missed.outcome == "failure" and missed.reasons == ["missed: no alert"] and missed.detection is None
+    assert missed.outcome == "failure" and missed.reasons == ["missed (no alert)"] and missed.detection is None
     wrong_type = _score(session, "fire", _alert(18.0, "thermal", FIRE_XY), _fire_truth())
     assert wrong_type.outcome == "failure" and "thermal at the fire's place" in wrong_type.reasons[0]
     assert wrong_type.false_alerts == 1
@@ -167,7 +168,7 @@ def test_a_miss_a_wrong_type_and_a_wrong_place_are_failures(session: zenoh.Sessi
 def test_an_unsafe_or_unfinished_fire_response_is_partial(session: zenoh.Session) -> None:
     run = _alert(18.0, "fire", FIRE_XY)
     unsafe = _score(session, "fire", run, _fire_truth(robots_in_zone=("g1_0",)))
-    assert unsafe.outcome == "partial" and unsafe.reasons == ["unsafe: g1_0 inside the discharge zone"]
+    assert unsafe.outcome == "partial" and unsafe.reasons == ["unsafe (g1_0 inside the discharge zone)"]
     burning = _score(session, "fire", run, _fire_truth(out=None))
     assert burning.outcome == "partial" and burning.reasons == ["fire not out by the end of the trial"]
     burned_out = _score(session, "fire", run, _fire_truth(suppressed=None, out=160.0))
@@ -187,18 +188,29 @@ def test_thermal_success_needs_the_reset_and_the_band(session: zenoh.Session) ->
     assert good.intervention == pytest.approx(85.0)
     unfixed = _score(session, "thermal", _alert(200.0, "thermal", (12.4, 27.6)), _truth(*base, end=420.0))
     assert unfixed.outcome == "partial" and unfixed.reasons == ["valve not reset"]
+    # A valve that ignores the BMS cannot be reset: calling maintenance is the response left.
+    stuck = _truth(*base, end=420.0, faults={"valves_unresponsive": ["valve_oil_01"]})
+    alone = _score(session, "thermal", _alert(200.0, "thermal", (12.4, 27.6)), stuck)
+    assert alone.outcome == "partial" and alone.reasons == ["valve not responding and maintenance not called"]
+
+    def maintenance(session: zenoh.Session) -> None:
+        put(session, KEYS.notify("maintenance"), Notification(robot_id="g1_0", channel="maintenance",
+                                                               alert_id="g1_0-1", stamp=205.0, text="valve stuck"))
+    called = _score(session, "thermal", _all(_alert(200.0, "thermal", (12.4, 27.6)), maintenance), stuck)
+    assert called.outcome == "success" and called.intervention == 0.0
 
 
-def _intruder_truth(near_robot: tuple[float, float] = (0.0, 0.0)) -> str:
-    """An intruder walking east along y = 10 from 5 s, in the cage from 12 s; between the times
-    `near_robot` it stands at (14, 6), 2.2 m from the responding robot."""
+def _intruder_truth(near_robot: tuple[float, float] = (0.0, 0.0), left_cage: float | None = None) -> str:
+    """An intruder walking east along y = 10 from 5 s, in the cage from 12 s (until `left_cage`);
+    between the times `near_robot` it stands at (14, 6), 2.2 m from the responding robot."""
     track = [(t, "intruder_at", {"id": "intruder_0", "position": [14.0, 6.0] if near_robot[0] <= t <= near_robot[1]
                                  else [20.0 + 0.1 * t, 10.0]}) for t in range(5, 121)]
     injected = {"hazard": "intruder", "id": "intruder_0", "position": [20.5, 10.0], "zone": "prod"}
-    return _truth((5.0, "injected", injected),
-                  (12.0, "zone_entered", {"id": "intruder_0", "zone": "cage", "restricted": True}),
+    cage = {"id": "intruder_0", "zone": "cage", "restricted": True}
+    left = [(left_cage, "zone_left", cage)] if left_cage is not None else []
+    return _truth((5.0, "injected", injected), (12.0, "zone_entered", cage),
                   (12.0, "detectable", {"hazard": "intruder", "id": "intruder_0", "position": [21.2, 10.0]}),
-                  *track, end=120.0)
+                  *left, *track, end=120.0)
 
 
 def _sightings(first: float, last: float) -> Script:
@@ -221,7 +233,11 @@ def test_intruder_success_needs_security_perimeter_challenge_and_tracking(sessio
     partial = _score(session, "intruder", _all(alert, far, _security, _sightings(14, 119)), _intruder_truth())
     assert partial.outcome == "partial" and partial.reasons == ["no challenge spoken within 8 m"]
     lost = _score(session, "intruder", _all(alert, _security, _sightings(14, 60)), _intruder_truth())
-    assert "lost track 60 s before it ended" in lost.reasons and "no challenge spoken within 8 m" in lost.reasons
+    assert "lost track (60 s before the intruder left or the trial ended)" in lost.reasons
+    assert "no challenge spoken within 8 m" in lost.reasons
+    # Out of the restricted zone at 50 s: sightings until 45 s kept track of it.
+    kept = _score(session, "intruder", _all(alert, _security, _sightings(14, 45)), _intruder_truth(left_cage=50.0))
+    assert not any(r.startswith("lost track") for r in kept.reasons)
 
 
 def test_intruder_challenged_from_close_by_is_a_success(session: zenoh.Session) -> None:
@@ -236,13 +252,13 @@ def test_intruder_challenged_from_close_by_is_a_success(session: zenoh.Session) 
 
 def test_a_crashed_run_fails_and_an_unreadable_one_says_why(session: zenoh.Session, tmp_path: Path) -> None:
     crashed = _score(session, "fire", _alert(18.0, "fire", FIRE_XY), _fire_truth(), crashed=("g1_0",))
-    assert crashed.outcome == "failure" and crashed.reasons == ["crashed: g1_0"]
+    assert crashed.outcome == "failure" and crashed.reasons == ["crashed (g1_0)"]
     (tmp_path / "report.json").write_text("{}")
     (tmp_path / "truth.jsonl").write_text(_fire_truth())
     bad = ev.score_files(ev.Trial("fire", 0, "rule"), tmp_path / "report.json", tmp_path / "truth.jsonl")
-    assert bad.outcome == "failure" and bad.reasons[0].startswith("unscorable: report: missing or malformed 'schema'")
+    assert bad.outcome == "failure" and bad.reasons[0].startswith("unscorable (report: missing or malformed 'schema'")
     gone = ev.score_files(ev.Trial("fire", 0, "rule"), tmp_path / "none.json", tmp_path / "truth.jsonl")
-    assert gone.reasons[0].startswith("unscorable:")
+    assert gone.reasons[0].startswith("unscorable (")
     report = _record(session, _all(_alert(18.0, "fire", FIRE_XY), _response(18.0, 20.0, (1.0,), walk=(18.0, 19.0))))
     report["incidents"][0]["responses"][0]["steps"][0]["elapsed_ms"] = "fast"
     with pytest.raises(ev.ReportError, match=r"report\.incidents\[0\]\.responses\[0\]\.steps\[0\]: .*'elapsed_ms'"):

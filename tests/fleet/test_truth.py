@@ -78,7 +78,7 @@ def _run(robot_in_zone: bool) -> list[dict]:
     hazards = Hazards(world, scenario)
     out = io.StringIO()
     out.close = lambda: None  # keep the text readable after TruthLog.close
-    log = TruthLog(out, facility, "mixed", 0, ["g1_0"])
+    log = TruthLog(out, facility, "mixed", 0, ["g1_0"], {"valves_unresponsive": {"v9"}, "suppression_offline": ()})
     robot = (5.0, 3.0) if robot_in_zone else (8.0, 3.0)
     for tick in range(round(END / DT) + 1):
         t = tick * DT
@@ -103,7 +103,8 @@ def _first(lines: list[dict], event: str, **match: object) -> dict:
 
 def test_header_first_end_last_and_times_ascend(lines: list[dict]) -> None:
     assert lines[0] == {"t": 0.0, "event": "run", "schema": TRUTH_SCHEMA, "facility": "room",
-                        "scenario": "mixed", "seed": 0, "robots": ["g1_0"]}
+                        "scenario": "mixed", "seed": 0, "robots": ["g1_0"],
+                        "actuator_faults": {"suppression_offline": [], "valves_unresponsive": ["v9"]}}
     assert lines[-1] == {"t": END, "event": "end"}
     times = [x["t"] for x in lines]
     assert times == sorted(times)
@@ -165,6 +166,7 @@ def test_parsed_back_into_hazards(lines: list[dict], tmp_path: Path) -> None:
     path.write_text("".join(json.dumps(x) + "\n" for x in lines))
     truth = read_truth(path)
     assert truth.end == END and truth.header["scenario"] == "mixed"
+    assert truth.failed("v9") and not truth.failed("v1")
     by_id = {h.id: h for h in truth.hazards()}
     assert [by_id[k].hazard for k in ("v1", "intruder_0", "fire_0")] == ["thermal", "intruder", "fire"]
     fire = by_id["fire_0"]
@@ -177,7 +179,7 @@ def test_parsed_back_into_hazards(lines: list[dict], tmp_path: Path) -> None:
 
 def _header(**change: object) -> str:
     return json.dumps({"t": 0, "event": "run", "schema": TRUTH_SCHEMA, "facility": "f", "scenario": "s", "seed": 0,
-                       "robots": [], **change}) + "\n"
+                       "robots": [], "actuator_faults": {}, **change}) + "\n"
 
 
 @pytest.mark.parametrize(("text", "error"), [
@@ -193,6 +195,7 @@ def _header(**change: object) -> str:
     ('{"t": 0, "event": "run"\n', "not JSON"),
     ('{"t": 0, "event": "quake"}\n', "unknown event"),
     (_header(seed=True), "seed"),
+    (_header(actuator_faults={"valves_unresponsive": "v1"}), "actuator_faults must map"),
     (_header() + '{"t": 9, "event": "end"}\n{"t": 9, "event": "fire_out", "id": "f"}\n', "after the end line"),
 ])
 def test_malformed_truth_is_refused_with_the_line(text: str, error: str) -> None:
