@@ -26,6 +26,8 @@ from shared.facility import Pipe
 
 SAME_OBJECT_M = 3.0
 """A frame's sighting within this of a track is taken for the track's object."""
+DEPTH_RANGE_M = 6.0
+"""The head camera's depth range (RealSense D455): beyond it a detection has no position."""
 PROFILE_SAMPLES = 16
 
 
@@ -53,6 +55,17 @@ def in_view(p: Percepts, xy: XY) -> bool:
     return d <= p.camera_range_m and (d < 0.5 or off <= p.camera_hfov / 2)
 
 
+def seen_at(p: Percepts, kind: str, xy: XY) -> bool:
+    """A fire (or smoke) at `xy`: tracked or placed within SAME_OBJECT_M of it, or, while the
+    point is in view beyond depth range, detected in the frame where depth cannot place it."""
+    if any(t.kind == kind and distance(t.position, xy) <= SAME_OBJECT_M for t in p.tracks):
+        return True
+    if nearest_sighting(p, kind, xy) is not None:
+        return True
+    far = in_view(p, xy) and distance(p.pose, xy) > DEPTH_RANGE_M - SAME_OBJECT_M
+    return far and any(s.kind == kind and s.world is None for s in p.sightings)
+
+
 def _track_row(p: Percepts, t: Track) -> dict[str, Any]:
     row: dict[str, Any] = {"track_id": t.track_id, "position": xy_list(t.position)}
     if t.kind == "person":
@@ -71,7 +84,7 @@ def perception_fire_smoke(ctx: ToolContext, x: float | None = None, y: float | N
         y: optional point to check, facility y in metres.
 
     Returns:
-        frame_age_s, frame {fires, max_fire_severity, smoke, max_smoke_severity}, fire_tracks and smoke_tracks [{track_id, position, severity, distance_m, age_s}], and for a point: point {in_view, distance_m, fire_within_3m, smoke_within_3m}.
+        frame_age_s, frame {fires, max_fire_severity, smoke, max_smoke_severity}, fire_tracks and smoke_tracks [{track_id, position, severity, distance_m, age_s}], and for a point: point {in_view, distance_m, fire_there, smoke_there} (tracked within 3 m of it, or in the frame beyond depth range while it is in view).
     """
     p = ctx.percepts
     if (x is None) != (y is None):
@@ -85,11 +98,8 @@ def perception_fire_smoke(ctx: ToolContext, x: float | None = None, y: float | N
         "smoke_tracks": [_track_row(p, t) for t in p.tracks if t.kind == "smoke"],
     }
     if x is not None and y is not None:
-        def near(kind: str) -> bool:
-            return any(t.kind == kind and distance(t.position, (x, y)) <= SAME_OBJECT_M for t in p.tracks) or \
-                nearest_sighting(p, kind, (x, y)) is not None
         out["point"] = {"in_view": in_view(p, (x, y)), "distance_m": rounded(distance(p.pose, (x, y)), 1),
-                        "fire_within_3m": near("fire"), "smoke_within_3m": near("smoke")}
+                        "fire_there": seen_at(p, "fire", (x, y)), "smoke_there": seen_at(p, "smoke", (x, y))}
     return out
 
 

@@ -20,8 +20,9 @@ from robot_agent.understanding.fire_stage import FireStageConfig
 CHEMICAL_KINDS = ("chemical_tank", "manifold", "drum_store")
 FIRE_STANDOFF_M = 5.0
 """Where a robot waits out a discharge and still sees the fire in depth (the D455 reaches 6 m)."""
-HAZMAT_STANDOFF_M = 15.0
-"""Upwind distance for a fire that may involve chemicals (a first-responder isolation zone)."""
+HAZMAT_STANDOFF_M = 10.0
+"""Twice the usual standoff for a fire that may involve chemicals, and still within the camera's
+range (12 m) to watch it."""
 HAZMAT_AGENTS = ("foam", "co2")
 """Agents safe on a chemical fire; water spreads burning liquids and reacts with some."""
 _EARLY = "stage 1-2: alert the control center, request power isolation, prepare suppression"

@@ -8,8 +8,9 @@ stage. Then act on what was found:
 - electrical equipment near: isolate its power before anything else;
 - stage 1-2: update the control center, isolate the power of the equipment at the fire,
   prepare suppression (check a system covering the zone is online), retreat to a safe distance;
-- stage 3-4, or a fire still growing after its power was cut: emergency services, retreat,
-  then discharge;
+- stage 3-4, a fire still growing after its power was cut, or any fire among chemicals (it
+  can flash over, and from the hazmat standoff depth no longer tracks its stage): emergency
+  services, retreat, then discharge;
 - the primary action unavailable: another system covering the zone; with none, isolate the
   power anyway and call emergency services; a blocked standoff: another standoff point;
 - then watch every 10 s until two looks in a row find no fire where it was.
@@ -21,7 +22,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from robot_agent.decision.context import XY, Incident
-from robot_agent.decision.reasoners.base import Call, Decision, Finish, Wait
+from robot_agent.decision.reasoners.base import WAIT, Call, Decision, Finish, Wait
 from robot_agent.decision.reasoners.history import History
 from robot_agent.decision.reasoners.moves import LOCOMOTION, fmt, standoff
 
@@ -56,8 +57,8 @@ def is_out(h: History, smoke_counts: bool) -> bool:
     """The last OUT_LOOKS looks saw the fire's place and nothing burning there."""
     looks = [s for s in h.calls(LOOK) if s.ok and "point" in s.data][-OUT_LOOKS:]
     return len(looks) == OUT_LOOKS and all(
-        s.data["point"]["in_view"] and not s.data["point"]["fire_within_3m"]
-        and not (smoke_counts and s.data["point"]["smoke_within_3m"]) for s in looks)
+        s.data["point"]["in_view"] and not s.data["point"]["fire_there"]
+        and not (smoke_counts and s.data["point"]["smoke_there"]) for s in looks)
 
 
 def choose_system(h: History, site: Mapping[str, Any], agents: list[str] | None) -> str | None:
@@ -123,7 +124,7 @@ def respond(h: History, inc: Incident, now: float) -> Decision:
         return Call(f"Stage {stage} {inc.hazard} {where}: update the control center.", ALERT,
                     {"to": "control_center", "stage": stage, "text": f"Stage {stage} {inc.hazard} {where}; "
                                                                      f"{'suppressing' if stage >= 3 else 'isolating power, preparing suppression'}."})
-    severe = stage >= 3 or still_growing(h, now)
+    severe = stage >= 3 or spill["hazmat"] or still_growing(h, now)
     if pending and not severe:
         return Call(f"Stage {stage}: request power isolation of {pending[0]}, which feeds equipment at the fire.",
                     ISOLATE, {"circuit_id": pending[0], "action": "isolate"})
@@ -152,10 +153,17 @@ def respond(h: History, inc: Incident, now: float) -> Decision:
     if pending:
         return Call(f"Suppression is on; now isolate {pending[0]} too.", ISOLATE,
                     {"circuit_id": pending[0], "action": "isolate"})
-    if not look.get("point", {}).get("in_view", True) and not h.tried(LOCOMOTION, fresh=True, action="face"):
+    faced = [s for s in h.steps if s.tool == LOCOMOTION and s.arguments.get("action") == "face"]
+    if not look.get("point", {}).get("in_view", True) and not (faced and faced[-1].index > _second_last_wait(h)):
         return Call("The fire's place is out of my camera's view: turn to it.", LOCOMOTION,
                     {"action": "face", "x": here[0], "y": here[1]})
     return Wait(f"Stage {stage}; watch it: look again in {RECHECK_S:g} s.", RECHECK_S)
+
+
+def _second_last_wait(h: History) -> int:
+    """Index of the wait before the last one (-1 if none): a turn since then did not bring the fire into view."""
+    waits = [s.index for s in h.steps if s.tool == WAIT]
+    return waits[-2] if len(waits) >= 2 else -1
 
 
 def _news(h: History, stage: int) -> bool:
@@ -172,7 +180,8 @@ def _where(site: Mapping[str, Any], here: XY) -> str:
 
 
 def _wrap_up(h: History, inc: Incident, where: str) -> Decision:
-    seen = any(s.ok and s.data.get("point", {}).get("fire_within_3m") for s in h.calls(LOOK))
+    there = ("fire_there", "smoke_there") if inc.hazard == "smoke" else ("fire_there",)
+    seen = any(s.ok and any(s.data.get("point", {}).get(k) for k in there) for s in h.calls(LOOK))
     if not seen:
         return Finish(f"No fire at or near {where} in two looks {RECHECK_S:g} s apart: a false alarm.", "false_alarm")
     if not h.tried(ALERT, to="operators"):

@@ -27,7 +27,7 @@ from robot_agent.decision.react import Budget, Response
 from robot_agent.decision.reasoners.base import Reasoner
 from robot_agent.decision.thermal_watch import ThermalWatch
 from robot_agent.decision.tools_knowledge import project
-from robot_agent.decision.tools_perception import in_view
+from robot_agent.decision.tools_perception import DEPTH_RANGE_M, in_view
 from robot_agent.memory.baselines import BaselineStore
 from robot_agent.memory.personnel import Match
 from robot_agent.perception.detection import Detection
@@ -38,7 +38,6 @@ from robot_agent.understanding.tracks import Track
 from shared.facility import Facility, Pipe
 from shared.messages import BmsReply, BmsState, CameraIntrinsics, CircuitState, SuppressionState, ThermalFrame, ValveState
 
-DEPTH_RANGE_M = 6.0
 TRACK_AGE_S = 10.0
 WALK_MPS = 1.0
 XY = tuple[float, float]
@@ -237,9 +236,12 @@ class FakePlant:
         """Valves whose actuator ignores commands."""
         self.blocked_goals: set[XY] = set()
         """go_to these points finds no route."""
+        self.blocked_area: tuple[XY, float] | None = None
+        """go_to a point within this circle finds no route."""
         self.blocked_midway: set[XY] = set()
         """Walks to these points become blocked after 2 s."""
-        self.requests: list[tuple[float, str, str, float]] = []
+        self.requests: list[tuple[float, str, str, float, XY]] = []
+        """(time, action, target, value, where the robot stood)."""
         self.log: list[tuple[float, str, dict]] = []
         self.goal: XY | None = None
         self._walk: tuple[XY, XY, float, float] | None = None  # from, to, route length, started
@@ -274,6 +276,7 @@ class FakePlant:
         self.thermal_watch = ThermalWatch(self.facility, BaselineStore(baselines))
         self.thermal_watch.baselines.capture(checkpoint, thermal_frame(self.facility, camera, rotation, 0.0, None))
         self.percepts.checkpoint = checkpoint
+        self.valves[spot.valve_id] = replace(self.valves[spot.valve_id], opening=0.15)  # stuck
         self.spot = spot
         self._observe()
         return self
@@ -359,7 +362,9 @@ class FakePlant:
 
     def go_to(self, goal, face=None):
         goal = (float(goal[0]), float(goal[1]))
-        route = None if goal in self.blocked_goals else self.route_lengths([goal])[0]
+        area = self.blocked_area
+        refused = goal in self.blocked_goals or (area is not None and math.dist(goal, area[0]) <= area[1])
+        route = None if refused else self.route_lengths([goal])[0]
         self.log.append((self.percepts.now, "go_to", {"goal": goal, "route": route}))
         if route is None:
             return None
@@ -389,7 +394,7 @@ class FakePlant:
 
     def request(self, action, target="", value=0.0):
         now = self.percepts.now
-        self.requests.append((now, action, target, value))
+        self.requests.append((now, action, target, value, self.percepts.pose[:2]))
         error = self._act(action, target, value)
         return BmsReply(request_id=f"g1_0-{len(self.requests)}", ok=not error, error=error, stamp=now,
                         state=self.state())
@@ -447,3 +452,42 @@ def run_response(plant: FakePlant, incident: Incident, reasoner: Reasoner, secon
         response.step(plant.percepts.now)
         plant.advance(dt)
     return response
+
+
+# ---------------------------------------------------------------- scenes and reading a response
+
+
+def fire_scene(facility: Facility, xy: tuple[float, float], zone: str, circuit: str | None,
+               robot: tuple[float, float, float], s: float = 0.02) -> tuple[FakePlant, Incident]:
+    plant = FakePlant(facility, robot, now=100.0).with_fire(FakeFire(xy, zone, circuit, s=s))
+    for _ in range(5):
+        plant.advance(1.0)
+    return plant, Incident("g1_0-1", "fire", (*xy, 0.6), plant.percepts.now, s, 2, "fire", "fire-1")
+
+
+def tools(r: Response) -> list[str]:
+    return [s.tool for s in r.steps]
+
+
+def first(r: Response, tool: str, **args: object) -> int:
+    return next(s.index for s in r.steps if s.tool == tool and all(s.arguments.get(k) == v for k, v in args.items()))
+
+
+def actions(plant: FakePlant) -> list[tuple[str, str]]:
+    return [(a, t) for _, a, t, _, _ in plant.requests if a != "status"]
+
+
+def pipe_scene(facility: Facility, tmp_path: Path, valve: str) -> tuple[FakePlant, Incident]:
+    pipe = next(p for p in facility.pipes if any(v.id == valve for v in p.valves))
+    v = next(v for v in pipe.valves if v.id == valve)
+    plant = FakePlant(facility, (v.position[0], 25.5, math.pi / 2), now=200.0)
+    plant.with_hot_spot(FakeHotSpot(pipe, valve), tmp_path, "cp_rack_west", (v.position[0], 25.5, 1.4))
+    return plant, Incident("g1_0-2", "thermal", (*v.position, pipe.height), 200.0, 1.0, 0, "hot", "hotspot-0")
+
+
+def intruder_scene(facility: Facility, hour: float, who: Identity) -> tuple[FakePlant, Incident]:
+    plant = FakePlant(facility, (26.0, 35.0, 0.0), now=300.0, hour=hour)
+    plant.with_person(FakePerson([(33.0, 35.0), (38.0, 37.0)], speed=0.3, identity=who))
+    for _ in range(3):
+        plant.advance(1.0)
+    return plant, Incident("g1_0-3", "intruder", (33.0, 35.0, 0.9), plant.percepts.now, 0.0, 0, "unknown", "person-1")

@@ -170,8 +170,8 @@ def test_fire_perception_and_severity(facility) -> None:
     for _ in range(12):
         plant.advance(1.0)
     seen = call(plant, "perception_fire_smoke", x=13.0, y=10.2)
-    assert seen["frame"]["fires"] == 1 and seen["point"] == {"in_view": True, "distance_m": 3.0, "fire_within_3m": True,
-                                                            "smoke_within_3m": False}
+    assert seen["frame"]["fires"] == 1 and seen["point"] == {"in_view": True, "distance_m": 3.0, "fire_there": True,
+                                                            "smoke_there": False}
     assert [t["track_id"] for t in seen["fire_tracks"]] == ["fire-1"]
     assert "give both" in fails(plant, "perception_fire_smoke", x=1.0)
     fix = call(plant, "perception_depth_localize", track_id="fire-1")

@@ -1,0 +1,194 @@
+"""The planner's three protocols end to end on the fake plant, and their branches: hazmat,
+electrical fires, suppression offline, a valve that does not respond, blocked paths, budgets."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from robot_agent.decision.context import Identity
+from robot_agent.decision.orchestra import default_orchestra
+from robot_agent.decision.react import Budget
+from robot_agent.decision.reasoners import make_reasoner
+from shared.facility import Facility, load_facility, parse_facility, resolve_facility_path
+from tests.robot_agent.decision.fakes import actions, fire_scene, first, intruder_scene, pipe_scene, run_response, tools
+
+PLANNER = make_reasoner("planner")
+
+
+@pytest.fixture(scope="module")
+def facility() -> Facility:
+    return load_facility("default")
+
+
+def test_a_production_fire_is_isolated_prepared_retreated_from_suppressed_and_watched_out(facility) -> None:
+    plant, inc = fire_scene(facility, (13.0, 10.2), "production_floor", "circuit_cnc_a", (16.0, 10.5, math.pi))
+    r = run_response(plant, inc, PLANNER, 600)
+    assert r.outcome == "resolved" and plant.fire.out
+    assert tools(r)[:5] == ["perception_fire_smoke", "perception_depth_localize", "knowledge_facility_map",
+                            "reasoning_spill_hazard", "reasoning_fire_severity"]
+    isolate = first(r, "actuation_power_isolation", circuit_id="circuit_cnc_a")
+    prepare = first(r, "actuation_fire_suppression", action="status")
+    discharge = first(r, "actuation_fire_suppression", action="discharge")
+    assert first(r, "actuation_alert", to="control_center") < isolate < prepare < discharge
+    assert first(r, "actuation_alert", to="emergency_services") < discharge
+    suppress = next(q for q in plant.requests if q[1] == "suppress")
+    assert math.dist(suppress[4], (13.0, 10.2)) >= 4.5, "discharged before retreating to a safe distance"
+    assert plant.notified("operators") and r.steps[-1].done and "out" in r.steps[-1].thought
+    assert all(s.reasoner == "planner" for s in r.steps)
+
+
+def test_a_fire_in_chemical_storage_runs_the_hazmat_protocol(facility) -> None:
+    plant, inc = fire_scene(facility, (50.0, 31.5), "chemical_storage", None, (47.0, 32.0, 0.0))
+    r = run_response(plant, inc, PLANNER, 600)
+    calls = [s for s in r.steps if s.tool.startswith("actuation_")]
+    assert calls[0].tool == "actuation_alert" and calls[0].arguments["to"] == "emergency_services"
+    assert "HAZMAT" in calls[0].arguments["text"]
+    assert actions(plant) == [("suppress", "foam_chemical")]
+    suppress = next(q for q in plant.requests if q[1] == "suppress")
+    assert math.dist(suppress[4], (50.0, 31.5)) >= 9.5
+    assert r.outcome == "resolved" and plant.fire.out
+
+
+def test_a_fire_at_electrical_equipment_isolates_power_before_anything_else(facility) -> None:
+    plant, inc = fire_scene(facility, (57.9, 4.0), "electrical_room", "circuit_utilities", (52.5, 4.0, 0.0))
+    r = run_response(plant, inc, PLANNER, 600)
+    calls = [s for s in r.steps if s.tool.startswith("actuation_")]
+    assert (calls[0].tool, calls[0].arguments["circuit_id"]) == ("actuation_power_isolation", "circuit_utilities")
+    assert "electrical" in calls[0].thought
+    assert actions(plant)[0] == ("isolate_power", "circuit_utilities")
+    assert ("suppress", "co2_electrical") in actions(plant)
+    assert r.outcome == "resolved"
+
+
+def test_suppression_offline_isolates_the_circuit_and_calls_emergency_services(facility) -> None:
+    plant, inc = fire_scene(facility, (13.0, 10.2), "production_floor", "circuit_cnc_a", (18.5, 10.5, math.pi),
+                            s=0.08)
+    plant.systems["sprinklers_production"] = replace(plant.systems["sprinklers_production"], online=False)
+    r = run_response(plant, inc, PLANNER, 600)
+    assert ("suppress", "sprinklers_production") not in actions(plant)
+    isolate = r.steps[first(r, "actuation_power_isolation", circuit_id="circuit_cnc_a")]
+    assert "No usable suppression" in isolate.thought
+    calls = [s.arguments["text"] for s in r.steps if s.tool == "actuation_alert" and s.arguments["to"] == "emergency_services"]
+    assert calls and "no suppression system" in calls[0]
+    assert r.outcome == "resolved" and plant.fire.out  # the cut circuit starved it
+
+
+def test_suppression_offline_uses_another_system_covering_the_zone(tmp_path: Path) -> None:
+    text = resolve_facility_path("default").read_text(encoding="utf-8").replace(
+        "  - {id: sprinklers_rack,", "  - {id: foam_production, zone: production_floor, agent: foam}\n"
+                                     "  - {id: sprinklers_rack,")
+    facility = parse_facility(text)
+    plant, inc = fire_scene(facility, (13.0, 10.2), "production_floor", "circuit_cnc_a", (18.5, 10.5, math.pi),
+                            s=0.08)
+    plant.systems["sprinklers_production"] = replace(plant.systems["sprinklers_production"], online=False)
+    r = run_response(plant, inc, PLANNER, 600)
+    assert ("suppress", "foam_production") in actions(plant)
+    assert [s.arguments["system_id"] for s in r.steps if s.tool == "actuation_fire_suppression"][:2] == \
+        ["sprinklers_production", "foam_production"]
+    assert r.outcome == "resolved"
+
+
+def test_a_blocked_standoff_point_is_replaced_by_another(facility) -> None:
+    plant, inc = fire_scene(facility, (13.0, 10.2), "production_floor", "circuit_cnc_a", (16.0, 10.5, math.pi))
+    ring = default_orchestra().call("knowledge_facility_map", {"x": 13.0, "y": 10.2, "radius_m": 1.0,
+                                                               "standoff_m": 5.0}, plant.context())
+    reachable = [tuple(p["xy"]) for p in ring.data["standoff_points"] if p["route_m"] is not None]
+    plant.blocked_goals = {reachable[0]}      # no route at all
+    plant.blocked_midway = {reachable[1]}     # blocked once under way
+    r = run_response(plant, inc, PLANNER, 600)
+    goals = [a["goal"] for a in plant.logged("go_to")]
+    assert goals[:3] == reachable[:3]
+    assert [a["route"] is None for a in plant.logged("go_to")][:3] == [True, False, False]
+    blocked = [s for s in r.steps if s.tool == "actuation_locomotion" and s.arguments.get("action") == "go_to"]
+    assert "trying another" in blocked[2].thought
+    suppress = next(q for q in plant.requests if q[1] == "suppress")
+    assert math.dist(suppress[4], reachable[2]) < 0.1
+    assert r.outcome == "resolved"
+
+
+def test_a_budget_cuts_the_response_off_cleanly(facility) -> None:
+    plant, inc = fire_scene(facility, (13.0, 10.2), "production_floor", "circuit_cnc_a", (16.0, 10.5, math.pi))
+    r = run_response(plant, inc, PLANNER, 600, budget=Budget(max_steps=7))
+    assert r.outcome == "budget_exhausted" and len(r.steps) == 7
+    assert r.steps[-1].done and r.steps[-1].tool == "" and "budget exhausted" in r.steps[-1].thought
+    plant, inc = fire_scene(facility, (13.0, 10.2), "production_floor", "circuit_cnc_a", (16.0, 10.5, math.pi))
+    timed = run_response(plant, inc, PLANNER, 600, budget=Budget(max_duration_s=30))
+    assert timed.outcome == "budget_exhausted" and "since detection" in timed.steps[-1].thought
+
+
+def test_a_stuck_valve_is_diagnosed_reset_and_watched_until_normal(facility, tmp_path: Path) -> None:
+    plant, inc = pipe_scene(facility, tmp_path, "valve_oil_01")
+    r = run_response(plant, inc, PLANNER, 900)
+    assert r.outcome == "resolved" and r.steps[-1].stamp - inc.opened_at < 360
+    names = tools(r)
+    for tool in ("perception_thermal_scan", "perception_thermal_mapping", "perception_thermal_trend",
+                 "reasoning_time_to_critical", "reasoning_thermal_hazard", "knowledge_thermal_baselines"):
+        assert tool in names
+    hazard = r.steps[first(r, "reasoning_thermal_hazard")]
+    assert hazard.data["root_cause"]["id"] == "valve_oil_01" and "stuck" in hazard.data["condition"]
+    assert first(r, "reasoning_thermal_hazard") < first(r, "actuation_remote_valve", action="reset")
+    assert actions(plant) == [("valve_reset", "valve_oil_01")]
+    assert plant.spot.amplitude < 15
+
+
+def test_a_valve_that_does_not_respond_gets_alternatives_and_maintenance(facility, tmp_path: Path) -> None:
+    plant, inc = pipe_scene(facility, tmp_path, "valve_oil_02")
+    plant.unresponsive.add("valve_oil_02")
+    r = run_response(plant, inc, PLANNER, 900)
+    assert actions(plant) == [("valve_reset", "valve_oil_02"), ("valve_setpoint", "valve_oil_02"),
+                              ("valve_setpoint", "valve_oil_01")]
+    closed = next(q for q in plant.requests if q[2] == "valve_oil_01")
+    assert closed[3] == 0.0
+    assert plant.notified("maintenance") and "does not respond" in plant.logged("notify")[0]["text"]
+    assert r.outcome == "resolved"
+
+
+def test_an_intruder_is_identified_approached_challenged_fenced_in_and_handed_to_security(facility) -> None:
+    plant, inc = intruder_scene(facility, 23.0, Identity(None, None, False, 4, 0.3))
+    r = run_response(plant, inc, PLANNER, 400)
+    order = [first(r, "perception_person_detect"), first(r, "perception_person_reid"),
+             first(r, "knowledge_access_rules"), first(r, "reasoning_intruder_threat"),
+             first(r, "actuation_locomotion", action="go_to"), first(r, "actuation_speaker"),
+             first(r, "actuation_alert", to="perimeter"), first(r, "actuation_alert", to="security")]
+    assert order == sorted(order)
+    assert r.outcome == "handed_over"
+    speech = plant.logged("speak")
+    assert len(speech) == 1 and "restricted area" in speech[0]["text"]
+    said_at = next(t for t, kind, _ in plant.log if kind == "speak")
+    assert len(plant.logged("intruder")) > 10 and all(a["zone"] == "quality_lab" for a in plant.logged("intruder"))
+    assert plant.notified("security")[0] >= said_at
+    threat = r.steps[first(r, "reasoning_intruder_threat")]
+    assert threat.data["threat"] == "high"
+
+
+def test_an_allowed_worker_is_a_false_alarm(facility) -> None:
+    plant, inc = intruder_scene(facility, 10.0, Identity("emp_007", "quality_engineer", True, 5, 0.9))
+    plant.percepts.pose = (31.0, 35.0, 0.0)
+    plant.advance(1.0)
+    r = run_response(plant, inc, PLANNER, 120)
+    assert r.outcome == "false_alarm" and not plant.logged("speak") and not plant.notified("security")
+    assert plant.notified("operators")
+
+
+def test_a_blocked_approach_goes_round_the_other_way(facility) -> None:
+    plant, inc = intruder_scene(facility, 23.0, Identity(None, None, False, 4, 0.3))
+    plant.person.speed = 0.0
+    plant.blocked_area = ((30.6, 35.0), 1.0)   # the direct way in, short of the person
+    r = run_response(plant, inc, PLANNER, 200)
+    go = plant.logged("go_to")
+    assert go[0]["route"] is None and any(a["route"] is not None for a in go[1:])
+    assert any(s.tool == "knowledge_facility_map" and s.arguments.get("standoff_m") == 3.0 for s in r.steps)
+    assert plant.logged("speak") and r.outcome == "handed_over"
+
+
+def test_the_planner_repeats_itself(facility) -> None:
+    runs = []
+    for _ in range(2):
+        plant, inc = fire_scene(facility, (13.0, 10.2), "production_floor", "circuit_cnc_a", (16.0, 10.5, math.pi))
+        r = run_response(plant, inc, PLANNER, 600)
+        runs.append([(s.stamp, s.tool, dict(s.arguments), s.observation, s.thought) for s in r.steps])
+    assert runs[0] == runs[1]
