@@ -135,7 +135,11 @@ class Mobility(Protocol):
     """
 
     def route_lengths(self, goals: Sequence[XY]) -> list[float | None]:
-        """Walking distance (m) from where the robot stands to each goal; None where no route."""
+        """Walking distance (m) from where the robot stands to each goal; None where no route.
+
+        Called with up to a few hundred goals (standoff candidates): one search from the robot
+        (Dijkstra over the inflated grid) should answer them all.
+        """
         ...
 
     def go_to(self, goal: XY, face: XY | None = None) -> float | None:

@@ -87,7 +87,7 @@ class Response:
             t0 = time.perf_counter()
             try:
                 decision = self.reasoner.decide(self.incident, tuple(self.steps), now)
-            except Exception as exc:  # noqa: BLE001 - a reasoner's bug ends its response, not the robot
+            except Exception as exc:  # a reasoner's bug ends its response, not the robot
                 log.exception("reasoner %s failed", self.reasoner.name)
                 new.append(self._end(now, "error", f"the {self.reasoner.name} reasoner failed: "
                                                    f"{type(exc).__name__}: {exc}"))
@@ -99,7 +99,8 @@ class Response:
 
     def _record(self, decision: Decision, now: float, elapsed_ms: float) -> Step:
         who = decision.reasoner or self.reasoner.name
-        common = dict(index=len(self.steps), stamp=now, reasoner=who, thought=decision.thought, elapsed_ms=elapsed_ms)
+        common = {"index": len(self.steps), "stamp": now, "reasoner": who, "thought": decision.thought,
+                  "elapsed_ms": elapsed_ms}
         if isinstance(decision, Call):
             result = self.orchestra.call(decision.tool, decision.arguments, self.context)
             step = Step(**common, tool=decision.tool, arguments=dict(decision.arguments), observation=result.text,

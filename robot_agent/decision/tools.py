@@ -171,7 +171,7 @@ class Tool:
             json.dumps(data, allow_nan=False)  # the reasoner must be able to read it
         except ToolError as exc:
             return ToolResult(False, error=str(exc))
-        except Exception as exc:  # noqa: BLE001 - a bug in a tool must not stop the robot
+        except Exception as exc:  # a bug in a tool must not stop the robot
             log.exception("tool %s failed", self.name)
             return ToolResult(False, error=f"{self.name} failed: {type(exc).__name__}: {exc}")
         return ToolResult(True, data)

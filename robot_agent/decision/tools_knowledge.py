@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from typing import Annotated, Any
 
@@ -14,19 +15,21 @@ from robot_agent.decision.tools import Range, ToolError, by_id, distance, rounde
 from robot_agent.decision.tools_perception import pipe_by_id, tau_warning
 from robot_agent.memory.baselines import camera_yaw
 from robot_agent.perception.access import within_hours
-from shared.facility import Equipment, Facility
+from shared.facility import Equipment, Facility, Zone
 
 ELECTRICAL_KINDS = ("switchgear", "transformer", "server_rack", "electrical_panel", "ups", "battery_bank")
 """Equipment kinds that are electrical installations themselves: a fire there is an electrical fire."""
 STANDOFF_BEARINGS = 16
 STANDOFF_CHOICES = 8
+OUTSIDE_REACH_M = 40.0
+RING_STEP_M = 2.0
 
 
 def project(points: tuple[tuple[float, float], ...], xy: XY) -> tuple[float, float]:
     """(distance, arc length) of the point of a polyline nearest `xy`, metres."""
     best = (math.inf, 0.0)
     s0 = 0.0
-    for a, b in zip(points, points[1:]):
+    for a, b in itertools.pairwise(points):
         a_, d = np.asarray(a), np.subtract(b, a)
         length = float(np.hypot(*d))
         t = float(np.clip(np.dot(np.subtract(xy, a_), d) / max(length ** 2, 1e-12), 0.0, 1.0))
@@ -43,12 +46,18 @@ def footprint_distance(e: Equipment, xy: XY) -> float:
     return max(0.0, -cv2.pointPolygonTest(contour, (float(xy[0]), float(xy[1])), True))
 
 
-def standoff_points(ctx: ToolContext, center: XY, radius: float) -> list[dict[str, Any]]:
-    """Floor points `radius` from `center`, reachable ones first, by walking distance from the robot."""
+def standoff_points(ctx: ToolContext, center: XY, radius: float, outside: Zone | None = None) -> list[dict[str, Any]]:
+    """Floor points `radius` from `center`, reachable ones first, by walking distance from the robot.
+
+    With a zone to stay out of, the points lie on rings from `radius` out to OUTSIDE_REACH_M
+    and outside that zone: the nearest ways out of a discharge zone.
+    """
     xmin, ymin, xmax, ymax = ctx.facility.bounds
-    ring = [(center[0] + radius * math.cos(a), center[1] + radius * math.sin(a))
-            for a in np.linspace(0.0, 2 * math.pi, STANDOFF_BEARINGS, endpoint=False)]
-    ring = [(x, y) for x, y in ring if xmin + 0.5 < x < xmax - 0.5 and ymin + 0.5 < y < ymax - 0.5]
+    radii = [radius] if outside is None else np.arange(radius, max(radius, OUTSIDE_REACH_M) + 1e-9, RING_STEP_M)
+    ring = [(center[0] + r * math.cos(a), center[1] + r * math.sin(a))
+            for r in radii for a in np.linspace(0.0, 2 * math.pi, STANDOFF_BEARINGS, endpoint=False)]
+    ring = [(x, y) for x, y in ring if xmin + 0.5 < x < xmax - 0.5 and ymin + 0.5 < y < ymax - 0.5
+            and (outside is None or not outside.contains(x, y))]
     routes = ctx.mobility.route_lengths(ring)
     ranked = sorted(zip(routes, ring), key=lambda r: (r[0] is None, r[0] or 0.0))
     return [{"xy": xy_list(xy), "route_m": None if route is None else rounded(route, 1)}
@@ -63,7 +72,8 @@ def electrical(facility: Facility, e: Equipment) -> bool:
 @tool("knowledge")
 def knowledge_facility_map(ctx: ToolContext, x: float, y: float,
                            radius_m: Annotated[float, Range(0.5, 30.0)] = 5.0,
-                           standoff_m: Annotated[float, Range(0.0, 40.0)] = 0.0) -> dict[str, Any]:
+                           standoff_m: Annotated[float, Range(0.0, 40.0)] = 0.0,
+                           outside_zone: str = "") -> dict[str, Any]:
     """What the facility map holds around a point: its zone, the equipment there with its power circuits, the zone's suppression systems, pipes and valves, and optionally safe standoff points.
 
     Args:
@@ -71,9 +81,10 @@ def knowledge_facility_map(ctx: ToolContext, x: float, y: float,
         y: facility y of the point, metres.
         radius_m: how far from the point equipment, pipes and valves count.
         standoff_m: when above 0, also list floor points this far from the point, reachable ones first by walking distance.
+        outside_zone: with standoff_m: only points outside this zone (a discharge zone to leave), at standoff_m or farther.
 
     Returns:
-        zone {id, kind} or null, equipment [{id, kind, distance_m, circuit, electrical}] nearest first, circuits (feeding that equipment), electrical (an electrical installation is there), suppression [{system_id, agent}] covering the zone, pipes [{pipe_id, medium, distance_m}], valves [{valve_id, pipe_id, distance_m, setpoint}], robot_distance_m, and standoff_points [{xy, route_m (null: no route)}].
+        zone {id, kind} or null, equipment [{id, kind, distance_m, circuit, electrical}] nearest first, circuits (feeding that equipment), electrical (an electrical installation is there), suppression [{system_id, agent}] covering the zone, pipes [{pipe_id, medium, distance_m}], valves [{valve_id, pipe_id, distance_m, setpoint}], robot_distance_m and robot_zone (where the robot stands), and standoff_points [{xy, route_m (null: no route)}].
     """
     f = ctx.facility
     here = f.zone_at(x, y)
@@ -93,9 +104,11 @@ def knowledge_facility_map(ctx: ToolContext, x: float, y: float,
         "valves": [{"valve_id": v.id, "pipe_id": p.id, "distance_m": rounded(d, 1), "setpoint": v.setpoint}
                    for d, v, p in sorted(valves, key=lambda d: d[0]) if d <= radius_m],
         "robot_distance_m": rounded(distance(ctx.percepts.pose, (x, y)), 1),
+        "robot_zone": getattr(f.zone_at(*ctx.percepts.xy), "id", None),
     }
     if standoff_m > 0:
-        out["standoff_points"] = standoff_points(ctx, (x, y), standoff_m)
+        outside = by_id(f.zones, outside_zone, "zone") if outside_zone else None
+        out["standoff_points"] = standoff_points(ctx, (x, y), standoff_m, outside)
     return out
 
 

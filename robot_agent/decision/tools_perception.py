@@ -16,6 +16,7 @@ import numpy as np
 from robot_agent.decision.context import XY, Percepts, ToolContext
 from robot_agent.decision.tools import Range, ToolError, by_id, distance, rounded, tool, xy_list
 from robot_agent.memory.baselines import MissingBaseline
+from robot_agent.memory.personnel import Match
 from robot_agent.perception.pipeline import Sighting
 from robot_agent.perception.thermal import (
     TAU_WARNING_C, ThermalFrameError, anomaly, decode_frame, pipe_profile, profile_against,
@@ -176,21 +177,25 @@ def perception_person_reid(ctx: ToolContext, track_id: str) -> dict[str, Any]:
     Returns:
         track_id, identified (false while no frame was near enough), known (matched an enrolled person), person_id, role, authorized, votes, similarity.
     """
-    p = ctx.percepts
     t = find_track(ctx, track_id, "person")
-    who = p.identities.get(track_id)
-    if who is not None:
-        return {"track_id": track_id, "identified": True, "known": who.person_id is not None,
-                "person_id": who.person_id, "role": who.role, "authorized": who.authorized, "votes": who.votes,
-                "similarity": rounded(who.similarity)}
-    seen = nearest_sighting(p, "person", t.position)
-    if seen is None or seen.match is None:
+    match, votes = identity(ctx.percepts, t)
+    if match is None:
         return {"track_id": track_id, "identified": False, "known": False, "person_id": None, "role": None,
                 "authorized": False, "votes": 0, "similarity": 0.0,
                 "note": "not near enough or not whole in view to identify; approach within about 6 m"}
-    m = seen.match
-    return {"track_id": track_id, "identified": True, "known": m.person_id is not None, "person_id": m.person_id,
-            "role": m.role, "authorized": m.authorized, "votes": 1, "similarity": rounded(m.similarity)}
+    return {"track_id": track_id, "identified": True, "known": match.person_id is not None,
+            "person_id": match.person_id, "role": match.role, "authorized": match.authorized, "votes": votes,
+            "similarity": rounded(match.similarity)}
+
+
+def identity(p: Percepts, t: Track) -> tuple[Match | None, int]:
+    """(who, votes) of a person track: the vote of the frames that identified them, else the
+    latest frame's match (one vote); (None, 0) while no frame was near enough."""
+    who = p.identities.get(t.track_id)
+    if who is not None:
+        return Match(who.person_id, who.similarity, who.role, who.authorized), who.votes
+    seen = nearest_sighting(p, "person", t.position)
+    return (seen.match, 1) if seen is not None and seen.match is not None else (None, 0)
 
 
 # ---------------------------------------------------------------- thermal

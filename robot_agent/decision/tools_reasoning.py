@@ -11,8 +11,7 @@ from robot_agent.decision.context import ToolContext
 from robot_agent.decision.thermal_watch import CRITICAL_RISE_C
 from robot_agent.decision.tools import Range, ToolError, rounded, tool, xy_list
 from robot_agent.decision.tools_knowledge import footprint_distance, project
-from robot_agent.decision.tools_perception import find_track, nearest_sighting, tau_warning
-from robot_agent.memory.personnel import Match
+from robot_agent.decision.tools_perception import find_track, identity, tau_warning
 from robot_agent.perception.access import check_access
 from robot_agent.perception.root_cause import root_cause
 from robot_agent.understanding.fire_stage import FireStageConfig
@@ -152,12 +151,7 @@ def reasoning_intruder_threat(ctx: ToolContext, track_id: str) -> dict[str, Any]
     """
     p = ctx.percepts
     t = find_track(ctx, track_id, "person")
-    who = p.identities.get(track_id)
-    if who is not None:
-        match: Match | None = Match(who.person_id, who.similarity, who.role, who.authorized)
-    else:
-        seen = nearest_sighting(p, "person", t.position)
-        match = seen.match if seen is not None else None
+    match, _ = identity(p, t)
     decision = check_access(ctx.facility, t.position, p.hour, match)
     known = match is not None and match.person_id is not None
     threat = "none" if not decision.alert else "medium" if known else "high"

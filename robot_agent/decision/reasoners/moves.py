@@ -63,37 +63,43 @@ def go_to(goal: XY, face: XY, thought: str) -> Call:
                                       "face_x": round(face[0], 2), "face_y": round(face[1], 2)})
 
 
-def standoff(h: History, center: XY, radius: float, why: str, keep_away: bool = True) -> Decision | str:
-    """Walk to a floor point `radius` from `center`, facing it.
+def standoff(h: History, center: XY, radius: float, why: str, keep_away: bool = True,
+             outside_zone: str = "") -> Decision | str:
+    """Walk to a floor point `radius` from `center` (and outside `outside_zone`), facing `center`.
 
     Returns the next decision, or, once no walk is needed, a phrase saying where the robot
-    stands (already far enough, arrived, or no reachable point: it stays where it is).
+    stands (already far enough, arrived, or no reachable point: it stays where it is). The
+    map is asked again once the robot walked somewhere else since it last asked.
     `keep_away` False walks to the ring even from farther away (to close in on someone).
     """
-    query = h.data("knowledge_facility_map", standoff_m=radius)
-    if query is None:
-        if h.tried("knowledge_facility_map", standoff_m=radius):
-            return "the map could not offer a standoff point, so I stay here"
-        return Call(f"{why}: which floor points {radius:g} m from {fmt(center)} can I walk to?",
+    query = h.last("knowledge_facility_map", standoff_m=radius, outside_zone=outside_zone)
+    goes = h.calls(LOCOMOTION, action="go_to")
+    points = [tuple(p["xy"]) for p in query.data["standoff_points"] if p["route_m"] is not None] \
+        if query is not None and query.ok else []
+    if query is None or (goes and goes[-1].index > query.index and goal_of(goes[-1]) not in points):
+        away = f" outside {outside_zone}" if outside_zone else ""
+        return Call(f"{why}: which floor points {radius:g} m from {fmt(center)}{away} can I walk to?",
                     "knowledge_facility_map", {"x": round(center[0], 2), "y": round(center[1], 2), "radius_m": 1.0,
-                                               "standoff_m": radius})
-    points = [tuple(p["xy"]) for p in query["standoff_points"] if p["route_m"] is not None]
-    goes = [s for s in h.calls(LOCOMOTION, action="go_to") if goal_of(s) in points]
-    if keep_away and not goes and query["robot_distance_m"] >= radius - 0.5:
-        return f"already {query['robot_distance_m']:g} m away"
-    if goes:
-        state = walk_state(h, goes[-1])
-        if state == "arrived":
-            return f"at the standoff point {fmt(goal_of(goes[-1]))}"
-        step = follow(h, goes[-1], why)
+                                               "standoff_m": radius, "outside_zone": outside_zone})
+    if not query.ok:
+        return "the map could not offer a standoff point, so I stay here"
+    mine = [s for s in goes if s.index > query.index]
+    clear = query.data["robot_distance_m"] >= radius - 0.5 and not (outside_zone and
+                                                                    query.data["robot_zone"] == outside_zone)
+    if keep_away and not mine and clear:
+        return f"already {query.data['robot_distance_m']:g} m away" + (f", outside {outside_zone}" if outside_zone else "")
+    if mine:
+        if walk_state(h, mine[-1]) == "arrived":
+            return f"at the standoff point {fmt(goal_of(mine[-1]))}"
+        step = follow(h, mine[-1], why)
         if step is not None:
             return step
-    tried = {goal_of(s) for s in goes}
+    tried = {goal_of(s) for s in mine}
     left = [p for p in points if p not in tried]
     if not left:
         return "no standoff point is reachable, so I stay where I am"
-    alt = " (the last one is blocked: trying another)" if goes else ""
-    return go_to(left[0], center, f"{why}: walk to {fmt(left[0])}, {radius:g} m away{alt}")
+    alt = " (the last one is blocked: trying another)" if mine else ""
+    return go_to(left[0], center, f"{why}: walk to {fmt(left[0])}, {math.dist(left[0], center):.0f} m away{alt}")
 
 
 def approach(h: History, target: XY, robot: XY, near_m: float, why: str) -> Decision | str:
@@ -107,7 +113,7 @@ def approach(h: History, target: XY, robot: XY, near_m: float, why: str) -> Deci
         return f"{gap:.1f} m from them"
     goal = (target[0] + (robot[0] - target[0]) * near_m / gap, target[1] + (robot[1] - target[1]) * near_m / gap)
     goes = h.calls(LOCOMOTION, action="go_to")
-    ring = h.last("knowledge_facility_map", standoff_m=near_m)
+    ring = h.last("knowledge_facility_map", standoff_m=near_m, outside_zone="")
     if goes and ring is not None and ring.ok and math.dist(goal_of(ring), target) < 2.0 and \
             goal_of(goes[-1]) in [tuple(p["xy"]) for p in ring.data["standoff_points"]]:
         return standoff(h, target, near_m, why, keep_away=False)
@@ -120,6 +126,6 @@ def approach(h: History, target: XY, robot: XY, near_m: float, why: str) -> Deci
         if ring is None or math.dist(goal_of(ring), target) >= 2.0:
             return Call(f"{why}: the direct way is blocked; which points around them can I reach?",
                         "knowledge_facility_map", {"x": round(target[0], 2), "y": round(target[1], 2),
-                                                   "radius_m": 1.0, "standoff_m": near_m})
+                                                   "radius_m": 1.0, "standoff_m": near_m, "outside_zone": ""})
         return standoff(h, target, near_m, why, keep_away=False)
     return go_to(goal, target, f"{why}: walk to {fmt(goal)}, {near_m:g} m short of them at {fmt(target)}")

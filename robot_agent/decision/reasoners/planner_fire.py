@@ -10,7 +10,8 @@ stage. Then act on what was found:
   prepare suppression (check a system covering the zone is online), retreat to a safe distance;
 - stage 3-4, a fire still growing after its power was cut, or any fire among chemicals (it
   can flash over, and from the hazmat standoff depth no longer tracks its stage): emergency
-  services, retreat, then discharge;
+  services, leave the discharge zone (the system floods all of it), then discharge, then come
+  back within sight;
 - the primary action unavailable: another system covering the zone; with none, isolate the
   power anyway and call emergency services; a blocked standoff: another standoff point;
 - then watch every 10 s until two looks in a row find no fire where it was.
@@ -19,6 +20,7 @@ stage. Then act on what was found:
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 from robot_agent.decision.context import XY, Incident
@@ -34,7 +36,8 @@ OUT_LOOKS = 2
 """Looks in a row, RECHECK_S apart, that find no fire at its place before it counts as out."""
 STILL_GROWING_S = 20.0
 """A stage-2 fire still growing this long after its power was cut is treated as stage 3."""
-DEFAULT_STANDOFF_M = 5.0
+NO_SPILL = {"hazmat": False, "standoff_m": 5.0, "agents_allowed": None, "sources": []}
+"""What to assume when the spill check could not run."""
 SUPPRESS = "actuation_fire_suppression"
 ISOLATE = "actuation_power_isolation"
 ALERT = "actuation_alert"
@@ -81,14 +84,51 @@ def still_growing(h: History, now: float) -> bool:
     return bool(cuts) and sev is not None and sev["growing"] and now - max(cuts) >= STILL_GROWING_S
 
 
-def respond(h: History, inc: Incident, now: float) -> Decision:
+@dataclass(frozen=True)
+class Fire:
+    """What the assessment found, for the response rules to act on."""
+
+    h: History
+    inc: Incident
+    now: float
+    here: XY
+    look: Mapping[str, Any]
+    site: Mapping[str, Any]
+    spill: Mapping[str, Any]
+    stage: int
+    where: str
+
+    @property
+    def pending(self) -> list[str]:
+        """Circuits feeding equipment at the fire that were not cut yet."""
+        feeding = [e["circuit"] for e in self.site.get("equipment", [])
+                   if e["circuit"] and e["distance_m"] <= ISOLATE_RADIUS_M]
+        return [c for c in dict.fromkeys(feeding) if not self.h.tried(ISOLATE, circuit_id=c, action="isolate")]
+
+    @property
+    def severe(self) -> bool:
+        return self.stage >= 3 or self.spill["hazmat"] or still_growing(self.h, self.now)
+
+    @property
+    def system(self) -> str | None:
+        return choose_system(self.h, self.site, self.spill["agents_allowed"])
+
+    @property
+    def discharged(self) -> bool:
+        return any(s.ok for s in self.h.calls(SUPPRESS, action="discharge"))
+
+    def isolate(self, why: str) -> Call:
+        return Call(why.format(circuit=self.pending[0]), ISOLATE, {"circuit_id": self.pending[0], "action": "isolate"})
+
+
+def assess(h: History, inc: Incident, now: float) -> Decision | Fire:
+    """The next assessment step (look, localise, map, chemicals, stage), or what it found."""
     here = fire_xy(h, inc)
     look = h.data(LOOK, fresh=True)
     if look is None:
         again = "again " if h.tried(LOOK) else ""
         return Call(f"Look {again}at the {inc.hazard} at {fmt(here)}.", LOOK, {"x": here[0], "y": here[1]})
-    kind_tracks = look["fire_tracks"] or (look["smoke_tracks"] if inc.hazard == "smoke" else [])
-    track = nearest_track(kind_tracks, here)
+    track = nearest_track(look["fire_tracks"] or (look["smoke_tracks"] if inc.hazard == "smoke" else []), here)
     if track is not None and not h.tried("perception_depth_localize"):
         return Call("Place it on the map from the depth of its pixels.", "perception_depth_localize",
                     {"track_id": track["track_id"]})
@@ -96,68 +136,132 @@ def respond(h: History, inc: Incident, now: float) -> Decision:
     if site is None and not h.tried("knowledge_facility_map", standoff_m=0.0):
         return Call(f"What burns at {fmt(here)}: zone, equipment, power circuits, suppression?",
                     "knowledge_facility_map", {"x": here[0], "y": here[1], "radius_m": SITE_RADIUS_M, "standoff_m": 0.0})
-    site = site or {}
     spill = h.data("reasoning_spill_hazard")
     if spill is None and not h.tried("reasoning_spill_hazard"):
         return Call("Could chemicals be involved?", "reasoning_spill_hazard", {"x": here[0], "y": here[1]})
-    spill = spill or {"hazmat": False, "standoff_m": DEFAULT_STANDOFF_M, "agents_allowed": None, "sources": []}
     fire_track = nearest_track(look["fire_tracks"], here)
     if fire_track is not None and not h.tried(SEVERITY, fresh=True):
         return Call("How far has it developed (four-stage model)?", SEVERITY, {"track_id": fire_track["track_id"]})
     sev = h.data(SEVERITY)
-    stage = int(sev["stage"]) if sev else max(inc.stage, 1)
-    where = _where(site, here)
+    site = site or {}
+    return Fire(h, inc, now, here, look, site, spill or NO_SPILL, int(sev["stage"]) if sev else max(inc.stage, 1),
+                _where(site, here))
 
-    if spill["hazmat"] and not h.tried(ALERT, to="emergency_services"):
-        sources = ", ".join(s["id"] for s in spill["sources"]) or spill["zone"]
-        return Call(f"Fire near chemicals ({spill['reason']}): hazmat protocol, call emergency services now.", ALERT,
-                    {"to": "emergency_services", "text": f"HAZMAT fire {where}, chemicals: {sources}. Stage {stage}. "
-                                                         "Use foam or CO2, no water."})
-    feeding = [e["circuit"] for e in site.get("equipment", []) if e["circuit"] and e["distance_m"] <= ISOLATE_RADIUS_M]
-    pending = [c for c in dict.fromkeys(feeding) if not h.tried(ISOLATE, circuit_id=c, action="isolate")]
-    if site.get("electrical") and pending:
-        return Call(f"Fire near electrical equipment {where}: isolate power first (no water on live equipment).",
-                    ISOLATE, {"circuit_id": pending[0], "action": "isolate"})
-    if is_out(h, smoke_counts=inc.hazard == "smoke"):
-        return _wrap_up(h, inc, where)
-    if _news(h, stage):
-        return Call(f"Stage {stage} {inc.hazard} {where}: update the control center.", ALERT,
-                    {"to": "control_center", "stage": stage, "text": f"Stage {stage} {inc.hazard} {where}; "
-                                                                     f"{'suppressing' if stage >= 3 else 'isolating power, preparing suppression'}."})
-    severe = stage >= 3 or spill["hazmat"] or still_growing(h, now)
-    if pending and not severe:
-        return Call(f"Stage {stage}: request power isolation of {pending[0]}, which feeds equipment at the fire.",
-                    ISOLATE, {"circuit_id": pending[0], "action": "isolate"})
-    system = choose_system(h, site, spill["agents_allowed"])
-    if system is not None and not h.tried(SUPPRESS, system_id=system, action="status"):
+
+def hazmat_first(f: Fire) -> Decision | None:
+    if f.spill["hazmat"] and not f.h.tried(ALERT, to="emergency_services"):
+        sources = ", ".join(s["id"] for s in f.spill["sources"]) or f.spill["zone"]
+        return Call(f"Fire near chemicals ({f.spill['reason']}): hazmat protocol, call emergency services now.", ALERT,
+                    {"to": "emergency_services", "text": f"HAZMAT fire {f.where}, chemicals: {sources}. "
+                                                         f"Stage {f.stage}. Use foam or CO2, no water."})
+    return None
+
+
+def electrical_first(f: Fire) -> Decision | None:
+    if f.site.get("electrical") and f.pending:
+        return f.isolate(f"Fire near electrical equipment {f.where}: isolate {{circuit}} first "
+                         "(no water on live equipment).")
+    return None
+
+
+def out(f: Fire) -> Decision | None:
+    return _wrap_up(f.h, f.inc, f.where) if is_out(f.h, smoke_counts=f.inc.hazard == "smoke") else None
+
+
+def tell_control_center(f: Fire) -> Decision | None:
+    if not _news(f.h, f.stage):
+        return None
+    doing = "suppressing" if f.stage >= 3 else "isolating power, preparing suppression"
+    return Call(f"Stage {f.stage} {f.inc.hazard} {f.where}: update the control center.", ALERT,
+                {"to": "control_center", "stage": f.stage, "text": f"Stage {f.stage} {f.inc.hazard} {f.where}; {doing}."})
+
+
+def isolate_early(f: Fire) -> Decision | None:
+    if f.pending and not f.severe:
+        return f.isolate(f"Stage {f.stage}: request power isolation of {{circuit}}, which feeds equipment at the fire.")
+    return None
+
+
+def prepare_suppression(f: Fire) -> Decision | None:
+    system = f.system
+    if system is not None and not f.h.tried(SUPPRESS, system_id=system, action="status"):
         return Call(f"Prepare suppression: is {system} online?", SUPPRESS, {"system_id": system, "action": "status"})
-    discharged = any(s.ok for s in h.calls(SUPPRESS, action="discharge"))
-    if system is None and not discharged:
-        if pending:
-            return Call(f"No usable suppression system {where}: isolating {pending[0]} stops an electrical fire's "
-                        "growth.", ISOLATE, {"circuit_id": pending[0], "action": "isolate"})
-        if not h.tried(ALERT, to="emergency_services"):
-            return Call(f"No usable suppression system {where}: call emergency services to put it out.", ALERT,
-                        {"to": "emergency_services", "text": f"Stage {stage} fire {where}; no suppression system "
-                                                             "available. Fire brigade needed."})
-    if severe and not h.tried(ALERT, to="emergency_services"):
-        return Call(f"Stage {stage}: call emergency services.", ALERT,
-                    {"to": "emergency_services", "text": f"Stage {stage} fire {where}; suppression under way."})
-    if not discharged:
-        move = standoff(h, here, float(spill["standoff_m"]), "Retreat to a safe distance before any discharge")
-        if not isinstance(move, str):
-            return move
-        if severe and system is not None:
-            return Call(f"Stage {stage} and I stand clear ({move}): discharge {system}.", SUPPRESS,
-                        {"system_id": system, "action": "discharge"})
-    if pending:
-        return Call(f"Suppression is on; now isolate {pending[0]} too.", ISOLATE,
-                    {"circuit_id": pending[0], "action": "isolate"})
-    faced = [s for s in h.steps if s.tool == LOCOMOTION and s.arguments.get("action") == "face"]
-    if not look.get("point", {}).get("in_view", True) and not (faced and faced[-1].index > _second_last_wait(h)):
+    return None
+
+
+def without_suppression(f: Fire) -> Decision | None:
+    """No usable system: cutting the power starves an electrical fire; the fire brigade puts it out."""
+    if f.system is not None or f.discharged:
+        return None
+    if f.pending:
+        return f.isolate(f"No usable suppression system {f.where}: isolating {{circuit}} stops an electrical "
+                         "fire's growth.")
+    if not f.h.tried(ALERT, to="emergency_services"):
+        return Call(f"No usable suppression system {f.where}: call emergency services to put it out.", ALERT,
+                    {"to": "emergency_services", "text": f"Stage {f.stage} fire {f.where}; no suppression system "
+                                                         "available. Fire brigade needed."})
+    return None
+
+
+def emergency_services(f: Fire) -> Decision | None:
+    if f.severe and not f.h.tried(ALERT, to="emergency_services"):
+        return Call(f"Stage {f.stage}: call emergency services.", ALERT,
+                    {"to": "emergency_services", "text": f"Stage {f.stage} fire {f.where}; suppression under way."})
+    return None
+
+
+def retreat_then_discharge(f: Fire) -> Decision | None:
+    """Keep a safe distance while suppression is prepared; to discharge, first leave its zone."""
+    if f.discharged:
+        return None
+    radius, system = float(f.spill["standoff_m"]), f.system
+    if not (f.severe and system is not None):
+        move = standoff(f.h, f.here, radius, "Keep a safe distance while suppression is prepared")
+        return None if isinstance(move, str) else move
+    zone = (f.site.get("zone") or {}).get("id", "")
+    move = standoff(f.h, f.here, radius, f"Leave {zone or 'the fire'} before {system} discharges over it",
+                    outside_zone=zone)
+    if not isinstance(move, str):
+        return move
+    return Call(f"Stage {f.stage} and I stand clear ({move}): discharge {system}.", SUPPRESS,
+                {"system_id": system, "action": "discharge"})
+
+
+def watch_closely(f: Fire) -> Decision | None:
+    """After the discharge, back within sight of the fire to see it go out."""
+    if not f.discharged:
+        return None
+    move = standoff(f.h, f.here, float(f.spill["standoff_m"]), "Back to where I can watch it go out",
+                    keep_away=False)
+    return None if isinstance(move, str) else move
+
+
+def isolate_late(f: Fire) -> Decision | None:
+    return f.isolate("Suppression is on; now isolate {circuit} too.") if f.pending else None
+
+
+def watch(f: Fire) -> Decision:
+    faced = [s for s in f.h.steps if s.tool == LOCOMOTION and s.arguments.get("action") == "face"]
+    if not f.look.get("point", {}).get("in_view", True) and not (faced and faced[-1].index > _second_last_wait(f.h)):
         return Call("The fire's place is out of my camera's view: turn to it.", LOCOMOTION,
-                    {"action": "face", "x": here[0], "y": here[1]})
-    return Wait(f"Stage {stage}; watch it: look again in {RECHECK_S:g} s.", RECHECK_S)
+                    {"action": "face", "x": f.here[0], "y": f.here[1]})
+    return Wait(f"Stage {f.stage}; watch it: look again in {RECHECK_S:g} s.", RECHECK_S)
+
+
+RULES = (hazmat_first, electrical_first, out, tell_control_center, isolate_early, prepare_suppression,
+         without_suppression, emergency_services, retreat_then_discharge, isolate_late, watch_closely)
+"""In order: the first that has something to do decides; else the robot watches."""
+
+
+def respond(h: History, inc: Incident, now: float) -> Decision:
+    fire = assess(h, inc, now)
+    if not isinstance(fire, Fire):
+        return fire
+    for rule in RULES:
+        decision = rule(fire)
+        if decision is not None:
+            return decision
+    return watch(fire)
 
 
 def _second_last_wait(h: History) -> int:

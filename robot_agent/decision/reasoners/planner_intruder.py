@@ -14,7 +14,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from robot_agent.decision.context import XY, Incident
-from robot_agent.decision.reasoners.base import Call, Decision, Finish, Wait
+from robot_agent.decision.reasoners.base import Call, Decision, Finish, Step, Wait
 from robot_agent.decision.reasoners.history import History
 from robot_agent.decision.reasoners.moves import LOCOMOTION, approach, fmt
 
@@ -65,23 +65,40 @@ def respond(h: History, inc: Incident, now: float) -> Decision:
     person = seen[-1][1] if seen and seen[-1][0] == look.stamp else None
     if person is None:
         return _lost(h, inc, seen, now)
-    tid, where = person["track_id"], (person["position"][0], person["position"][1])
+    step = _identify(h, person)
+    if step is not None:
+        return step
+    threat = h.last(THREAT, track_id=person["track_id"])
+    if threat.ok and not threat.data["intruder"]:
+        return _cleared(h, threat.data)
+    where = (person["position"][0], person["position"][1])
+    move = approach(h, where, tuple(look.data["robot"][:2]), APPROACH_M, "Approach for a verbal challenge")
+    return _confront(h, inc, now, person, threat, move) or _follow(h, now, person, look.data["robot"], move)
+
+
+def _identify(h: History, person: Mapping[str, Any]) -> Decision | None:
+    """Re-identify (again each look until a frame was near enough), look them up, read the zone's rule, judge."""
+    tid, zone = person["track_id"], person["zone"]
     reid = h.data("perception_person_reid", track_id=tid)
-    if reid is None and not h.tried("perception_person_reid", track_id=tid) or \
-            reid is not None and not reid["identified"] and not h.tried("perception_person_reid", fresh=True, track_id=tid):
+    again = reid is not None and not reid["identified"] and not h.tried("perception_person_reid", fresh=True,
+                                                                        track_id=tid)
+    if again or (reid is None and not h.tried("perception_person_reid", track_id=tid)):
         return Call(f"Who is {tid}? Match them against the personnel database.", "perception_person_reid",
                     {"track_id": tid})
     if reid and reid["known"] and not h.tried("knowledge_personnel_db", person_id=reid["person_id"]):
         return Call(f"{reid['person_id']} matched: look them up.", "knowledge_personnel_db",
                     {"person_id": reid["person_id"]})
-    if person["zone"] and not h.tried("knowledge_access_rules", zone_id=person["zone"]):
-        return Call(f"Who may be in {person['zone']}, and when?", "knowledge_access_rules", {"zone_id": person["zone"]})
+    if zone and not h.tried("knowledge_access_rules", zone_id=zone):
+        return Call(f"Who may be in {zone}, and when?", "knowledge_access_rules", {"zone_id": zone})
     threat = h.last(THREAT, track_id=tid)
     if threat is None or (reid and reid["identified"] and threat.ok and not threat.data["identified"]):
         return Call("Apply the zone and hours rule.", THREAT, {"track_id": tid})
-    if threat.ok and not threat.data["intruder"]:
-        return _cleared(h, threat.data)
-    move = approach(h, where, tuple(look.data["robot"][:2]), APPROACH_M, "Approach for a verbal challenge")
+    return None
+
+
+def _confront(h: History, inc: Incident, now: float, person: Mapping[str, Any], threat: Step,
+              move: Decision | str) -> Decision | None:
+    """Approach and challenge them, then ask for the perimeter and call security, once each."""
     near = isinstance(move, str)
     if not h.tried("actuation_speaker"):
         if near or now - inc.opened_at >= CHALLENGE_AFTER_S:
@@ -89,23 +106,31 @@ def respond(h: History, inc: Incident, now: float) -> Decision:
                         {"text": CHALLENGE})
         return move
     if not h.tried(ALERT, to="perimeter"):
-        return _perimeter(tid, "Ask the control center for a perimeter around them: other robots close the exits.")
+        return _perimeter(person["track_id"], "Ask the control center for a perimeter around them: other robots "
+                                              "close the exits.")
     if not h.tried(ALERT, to="security"):
-        zone = person["zone"] or "the plant"
+        where = fmt(person["position"])
+        reason = threat.data.get("reason", "") if threat.ok else ""
         return Call("Alert human security: they decide what happens next.", ALERT,
-                    {"to": "security", "text": f"Intruder in {zone} at {fmt(where)}, challenged by the robot; "
-                                               f"{threat.data.get('reason', '') if threat.ok else ''}".strip()})
-    alerted = h.last(ALERT, to="security").stamp
-    if now - alerted >= HANDOVER_S:
+                    {"to": "security", "text": f"Intruder in {person['zone'] or 'the plant'} at {where}, challenged "
+                                               f"by the robot; {reason}".strip()})
+    return None
+
+
+def _follow(h: History, now: float, person: Mapping[str, Any], robot: list[float], move: Decision | str) -> Decision:
+    """Keep tracking: the perimeter updated each look, the walk after them, the camera on them."""
+    if now - h.last(ALERT, to="security").stamp >= HANDOVER_S:
         return Finish(f"Tracked them for {HANDOVER_S:g} s since security was alerted: security has it.", "handed_over")
+    where = (person["position"][0], person["position"][1])
     if not h.tried(ALERT, fresh=True, to="perimeter"):
-        return _perimeter(tid, f"Keep the perimeter on them: they are at {fmt(where)}.")
-    if not near:
+        return _perimeter(person["track_id"], f"Keep the perimeter on them: they are at {fmt(where)}.")
+    if not isinstance(move, str):
         return move
-    robot = look.data["robot"]
     off = math.atan2(where[1] - robot[1], where[0] - robot[0]) - robot[2]
-    if abs((off + math.pi) % (2 * math.pi) - math.pi) > FACE_WITHIN and not h.tried(LOCOMOTION, fresh=True, action="face"):
-        return Call(f"Turn to keep them in view at {fmt(where)}.", LOCOMOTION, {"action": "face", "x": where[0], "y": where[1]})
+    if abs((off + math.pi) % (2 * math.pi) - math.pi) > FACE_WITHIN and not h.tried(LOCOMOTION, fresh=True,
+                                                                                     action="face"):
+        return Call(f"Turn to keep them in view at {fmt(where)}.", LOCOMOTION,
+                    {"action": "face", "x": where[0], "y": where[1]})
     return Wait(f"Keep tracking them; look again in {RECHECK_S:g} s.", RECHECK_S)
 
 

@@ -12,7 +12,8 @@ Whatever a tool answers, the reaction goes on to its end; it hands the incident 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 from robot_agent.decision.context import Incident
 from robot_agent.decision.reasoners.base import Call, Decision, Finish, Step
@@ -32,42 +33,41 @@ def _fixed(h: History, reactions: list[Call]) -> Decision:
     return Finish("Fixed reaction complete.", "handed_over")
 
 
-def fire(h: History, inc: Incident) -> Decision:
+def _act_at(h: History, inc: Incident, radius: float, first: Callable[[Mapping[str, Any]], Call | None],
+            channel: str, what: str) -> Decision:
+    """Read the map at the place, run the first actuator it lists there, then call `channel`."""
     x, y = inc.xy
+    site = h.data("knowledge_facility_map")
+    if site is None:
+        return Call("Rule: what the map lists at the place.", "knowledge_facility_map", {"x": x, "y": y, "radius_m": radius})
+    act = first(site)
+    return _fixed(h, ([act] if act else []) + [Call(f"Rule: call {channel}.", ALERT,
+                                                    {"to": channel, "text": f"{what} at ({x:.1f}, {y:.1f})."})])
+
+
+def fire(h: History, inc: Incident) -> Decision:
     look = h.data("perception_fire_smoke")
     if look is None:
-        return Call("Rule: check the detector.", "perception_fire_smoke", {"x": x, "y": y})
+        return Call("Rule: check the detector.", "perception_fire_smoke", {"x": inc.xy[0], "y": inc.xy[1]})
     frame = look["frame"]
     if max(frame["max_fire_severity"], frame["max_smoke_severity"]) < VISIBLE and not look["fire_tracks"] \
             and not look["smoke_tracks"]:
         return Finish(f"Rule: S below {VISIBLE:g}, no track: no fire.", "false_alarm")
-    site = h.data("knowledge_facility_map")
-    if site is None:
-        return Call("Rule: the zone's suppression system.", "knowledge_facility_map", {"x": x, "y": y})
-    systems = [s["system_id"] for s in site["suppression"]]
-    reactions = [Call(f"Rule: discharge {systems[0]}.", "actuation_fire_suppression",
-                      {"system_id": systems[0], "action": "discharge"})] if systems else []
-    reactions.append(Call("Rule: call emergency services.", ALERT,
-                          {"to": "emergency_services", "text": f"Fire at ({x:.1f}, {y:.1f})."}))
-    return _fixed(h, reactions)
+    return _act_at(h, inc, 5.0, lambda site: next((
+        Call(f"Rule: discharge {s['system_id']}.", "actuation_fire_suppression",
+             {"system_id": s["system_id"], "action": "discharge"}) for s in site["suppression"]), None),
+        "emergency_services", "Fire")
 
 
 def thermal(h: History, inc: Incident) -> Decision:
-    x, y = inc.xy
     scan = h.data("perception_thermal_scan")
     if scan is None and not h.tried("perception_thermal_scan"):
         return Call("Rule: scan against the baseline.", "perception_thermal_scan", {})
     if scan is not None and not scan["hot_spots"]:
         return Finish("Rule: no hot spot over tau_warning.", "false_alarm")
-    site = h.data("knowledge_facility_map")
-    if site is None:
-        return Call("Rule: the valve at the hot spot.", "knowledge_facility_map", {"x": x, "y": y, "radius_m": 3.0})
-    valves = [v["valve_id"] for v in site["valves"]]
-    reactions = [Call(f"Rule: reset {valves[0]}.", "actuation_remote_valve",
-                      {"valve_id": valves[0], "action": "reset"})] if valves else []
-    reactions.append(Call("Rule: call maintenance.", ALERT,
-                          {"to": "maintenance", "text": f"Pipe hot spot at ({x:.1f}, {y:.1f})."}))
-    return _fixed(h, reactions)
+    return _act_at(h, inc, 3.0, lambda site: next((
+        Call(f"Rule: reset {v['valve_id']}.", "actuation_remote_valve", {"valve_id": v["valve_id"], "action": "reset"})
+        for v in site["valves"]), None), "maintenance", "Pipe hot spot")
 
 
 def intruder(h: History, inc: Incident) -> Decision:

@@ -22,7 +22,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from robot_agent.decision.context import Identity, Incident, MobilityStatus, Percepts, ToolContext
-from robot_agent.decision.orchestra import default_orchestra
+from robot_agent.decision.orchestra import ToolOrchestra, default_orchestra
 from robot_agent.decision.react import Budget, Response
 from robot_agent.decision.reasoners.base import Reasoner
 from robot_agent.decision.thermal_watch import ThermalWatch
@@ -36,7 +36,9 @@ from robot_agent.planning.occupancy import OccupancyGrid
 from robot_agent.understanding.fire_stage import FireStageEstimator
 from robot_agent.understanding.tracks import Track
 from shared.facility import Facility, Pipe
-from shared.messages import BmsReply, BmsState, CameraIntrinsics, CircuitState, SuppressionState, ThermalFrame, ValveState
+from shared.messages import (
+    BmsReply, BmsState, CameraIntrinsics, CircuitState, SuppressionState, ThermalFrame, ValveState,
+)
 
 TRACK_AGE_S = 10.0
 WALK_MPS = 1.0
@@ -444,9 +446,9 @@ class FakePlant:
 
 
 def run_response(plant: FakePlant, incident: Incident, reasoner: Reasoner, seconds: float, dt: float = 1.0,
-                 budget: Budget | None = None) -> Response:
+                 budget: Budget | None = None, orchestra: ToolOrchestra | None = None) -> Response:
     """Open a response on the plant and tick it (and the plant) until it is done or `seconds` pass."""
-    response = Response(incident, reasoner, default_orchestra(), plant.context(), budget)
+    response = Response(incident, reasoner, orchestra or default_orchestra(), plant.context(), budget)
     end = plant.percepts.now + seconds
     while not response.done and plant.percepts.now < end:
         response.step(plant.percepts.now)

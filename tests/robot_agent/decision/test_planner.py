@@ -35,8 +35,7 @@ def test_a_production_fire_is_isolated_prepared_retreated_from_suppressed_and_wa
     discharge = first(r, "actuation_fire_suppression", action="discharge")
     assert first(r, "actuation_alert", to="control_center") < isolate < prepare < discharge
     assert first(r, "actuation_alert", to="emergency_services") < discharge
-    suppress = next(q for q in plant.requests if q[1] == "suppress")
-    assert math.dist(suppress[4], (13.0, 10.2)) >= 4.5, "discharged before retreating to a safe distance"
+    assert outside_at_discharge(plant, facility, "production_floor"), "discharged with the robot in the zone"
     assert plant.notified("operators") and r.steps[-1].done and "out" in r.steps[-1].thought
     assert all(s.reasoner == "planner" for s in r.steps)
 
@@ -49,7 +48,7 @@ def test_a_fire_in_chemical_storage_runs_the_hazmat_protocol(facility) -> None:
     assert "HAZMAT" in calls[0].arguments["text"]
     assert actions(plant) == [("suppress", "foam_chemical")]
     suppress = next(q for q in plant.requests if q[1] == "suppress")
-    assert math.dist(suppress[4], (50.0, 31.5)) >= 9.5
+    assert math.dist(suppress[4], (50.0, 31.5)) >= 9.5 and outside_at_discharge(plant, facility, "chemical_storage")
     assert r.outcome == "resolved" and plant.fire.out
 
 
@@ -60,7 +59,7 @@ def test_a_fire_at_electrical_equipment_isolates_power_before_anything_else(faci
     assert (calls[0].tool, calls[0].arguments["circuit_id"]) == ("actuation_power_isolation", "circuit_utilities")
     assert "electrical" in calls[0].thought
     assert actions(plant)[0] == ("isolate_power", "circuit_utilities")
-    assert ("suppress", "co2_electrical") in actions(plant)
+    assert ("suppress", "co2_electrical") in actions(plant) and outside_at_discharge(plant, facility, "electrical_room")
     assert r.outcome == "resolved"
 
 
@@ -92,22 +91,29 @@ def test_suppression_offline_uses_another_system_covering_the_zone(tmp_path: Pat
     assert r.outcome == "resolved"
 
 
-def test_a_blocked_standoff_point_is_replaced_by_another(facility) -> None:
-    plant, inc = fire_scene(facility, (13.0, 10.2), "production_floor", "circuit_cnc_a", (16.0, 10.5, math.pi))
-    ring = default_orchestra().call("knowledge_facility_map", {"x": 13.0, "y": 10.2, "radius_m": 1.0,
-                                                               "standoff_m": 5.0}, plant.context())
-    reachable = [tuple(p["xy"]) for p in ring.data["standoff_points"] if p["route_m"] is not None]
-    plant.blocked_goals = {reachable[0]}      # no route at all
-    plant.blocked_midway = {reachable[1]}     # blocked once under way
+def test_a_blocked_way_out_of_the_discharge_zone_is_replaced_by_another(facility) -> None:
+    plant, inc = fire_scene(facility, (13.0, 10.2), "production_floor", "circuit_cnc_a", (18.5, 10.5, math.pi),
+                            s=0.08)
+    ring = default_orchestra().call("knowledge_facility_map", {"x": 13.0, "y": 10.2, "radius_m": 1.0, "standoff_m": 5.0,
+                                                               "outside_zone": "production_floor"}, plant.context())
+    exits = [tuple(p["xy"]) for p in ring.data["standoff_points"] if p["route_m"] is not None]
+    plant.blocked_goals = {exits[0]}      # no route at all
+    plant.blocked_midway = {exits[1]}     # blocked once under way
     r = run_response(plant, inc, PLANNER, 600)
-    goals = [a["goal"] for a in plant.logged("go_to")]
-    assert goals[:3] == reachable[:3]
-    assert [a["route"] is None for a in plant.logged("go_to")][:3] == [True, False, False]
-    blocked = [s for s in r.steps if s.tool == "actuation_locomotion" and s.arguments.get("action") == "go_to"]
-    assert "trying another" in blocked[2].thought
+    walks = plant.logged("go_to")
+    assert [a["goal"] for a in walks[:3]] == exits[:3]
+    assert [a["route"] is None for a in walks[:3]] == [True, False, False]
+    go = [s for s in r.steps if s.tool == "actuation_locomotion" and s.arguments.get("action") == "go_to"]
+    assert not go[0].ok and "trying another" in go[1].thought and "trying another" in go[2].thought
     suppress = next(q for q in plant.requests if q[1] == "suppress")
-    assert math.dist(suppress[4], reachable[2]) < 0.1
+    assert math.dist(suppress[4], exits[2]) < 0.1
     assert r.outcome == "resolved"
+
+
+def outside_at_discharge(plant, facility, zone: str) -> bool:
+    where = next(q[4] for q in plant.requests if q[1] == "suppress")
+    here = facility.zone_at(*where)
+    return here is None or here.id != zone
 
 
 def test_a_budget_cuts_the_response_off_cleanly(facility) -> None:

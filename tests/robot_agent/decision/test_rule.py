@@ -40,7 +40,7 @@ def test_with_suppression_offline_the_rule_has_no_alternative_and_the_planner_do
         plant, inc = fire_scene(facility, (13.0, 10.2), "production_floor", "circuit_cnc_a", (18.5, 10.5, math.pi),
                                 s=0.08)
         plant.systems["sprinklers_production"] = replace(plant.systems["sprinklers_production"], online=False)
-        r = run_response(plant, inc, make_reasoner(name), 600)
+        run_response(plant, inc, make_reasoner(name), 600)
         for _ in range(int(600 - (plant.percepts.now - inc.opened_at))):
             plant.advance(1.0)  # the same 10 minutes for both
         outcomes[name] = (plant.fire.out, [a for a, _ in actions(plant)])
