@@ -13,6 +13,7 @@ each trial keeps its report, truth and log in DIR/trials/{scenario}-{reasoner}-{
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -103,22 +104,31 @@ def trial_command(trial: Trial, folder: Path, settings: RunSettings) -> list[str
             "--actuator-fault-rate", str(settings.actuator_fault_rate), *settings.extra]
 
 
-def run_trial(trial: Trial, out: Path, settings: RunSettings) -> TrialScore:
-    """Run one trial as its own process tree (its own router on a free port, its own site) and score it."""
+def run_trial(trial: Trial, out: Path, settings: RunSettings, running: set[subprocess.Popen] | None = None
+              ) -> TrialScore:
+    """Run one trial as its own process tree (its own router on a free port, its own site) and score it.
+
+    `running` holds the trial's process while it runs, for whoever must stop every trial at once.
+    """
+    running = set() if running is None else running
     folder = out / "trials" / trial.name
     folder.mkdir(parents=True, exist_ok=True)
     for stale in ("report.json", "truth.jsonl"):
         (folder / stale).unlink(missing_ok=True)
     started = time.monotonic()
     with (folder / "log.txt").open("w", encoding="utf-8") as log:
+        # A session of its own: the whole tree stops with one killpg, and a Ctrl-C reaches us only.
         proc = subprocess.Popen(trial_command(trial, folder, settings), stdout=log, stderr=subprocess.STDOUT,
                                 start_new_session=True)
+        running.add(proc)
         try:
             proc.wait(settings.timeout_s)
             timed_out = False
         except subprocess.TimeoutExpired:
-            _stop_group(proc)
+            _stop_groups([proc])
             timed_out = True
+        finally:
+            running.discard(proc)
     score = score_files(trial, folder / "report.json", folder / "truth.jsonl")
     if timed_out or (proc.returncode != 0 and not any(r.startswith("crashed") for r in score.reasons)):
         score.outcome = "failure"
@@ -128,26 +138,41 @@ def run_trial(trial: Trial, out: Path, settings: RunSettings) -> TrialScore:
     return score
 
 
-def _stop_group(proc: subprocess.Popen, grace_s: float = 10.0) -> None:
-    """SIGTERM the trial's process group (simulate_fleet writes its report), SIGKILL after the grace."""
-    os.killpg(proc.pid, signal.SIGTERM)
-    try:
-        proc.wait(grace_s)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
+def _stop_groups(procs: Sequence[subprocess.Popen], grace_s: float = 10.0) -> None:
+    """SIGTERM the trials' process groups at once (simulate_fleet writes its report), SIGKILL
+    whoever is left after the grace."""
+    for proc in procs:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGTERM)
+    deadline = time.monotonic() + grace_s
+    for proc in procs:
+        try:
+            proc.wait(max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
 
 
 def run_trials(trials: Sequence[Trial], out: Path, settings: RunSettings, jobs: int) -> list[TrialScore]:
-    """Run the trials, `jobs` at a time, with a progress bar; scores in the trials' order."""
+    """Run the trials, `jobs` at a time, with a progress bar; scores in the trials' order.
+
+    An interrupt (Ctrl-C, or SIGTERM turned into one by `main`) stops every running trial first.
+    """
     scores: dict[Trial, TrialScore] = {}
+    running: set[subprocess.Popen] = set()
     with ThreadPoolExecutor(max_workers=jobs) as pool, tqdm(total=len(trials), unit="trial") as bar:
-        futures = {pool.submit(run_trial, t, out, settings): t for t in trials}
-        for future in as_completed(futures):
-            trial = futures[future]
-            scores[trial] = future.result()
-            bar.set_postfix_str(f"{trial.name}: {scores[trial].outcome}")
-            bar.update()
+        futures = {pool.submit(run_trial, t, out, settings, running): t for t in trials}
+        try:
+            for future in as_completed(futures):
+                trial = futures[future]
+                scores[trial] = future.result()
+                bar.set_postfix_str(f"{trial.name}: {scores[trial].outcome}")
+                bar.update()
+        except BaseException:
+            pool.shutdown(wait=False, cancel_futures=True)
+            _stop_groups(list(running))
+            raise
     return [scores[t] for t in trials]
 
 
@@ -167,11 +192,13 @@ def summarize(scores: Sequence[TrialScore]) -> dict[str, Any]:
         for scenario in [n for n in SCENARIO_NAMES if any(s.scenario == n for s in mine)] + ["overall"]:
             group = [s for s in mine if scenario in ("overall", s.scenario)]
             counts = Counter(s.outcome for s in group)
+            responded = [s for s in group if s.outcome != "failure"]
             per[scenario] = {
                 "trials": len(group), **{o: counts[o] for o in OUTCOMES},
                 **{f"{o}_rate": round(counts[o] / len(group), 4) for o in OUTCOMES},
-                "phases_s": {p: _mean([getattr(s, p) for s in group if getattr(s, p) is not None]) for p in PHASES},
-                "total_s": _mean([s.total for s in group if s.outcome != "failure" and s.total is not None]),
+                "phases_s": {p: _mean([getattr(s, p) for s in responded if getattr(s, p) is not None])
+                             for p in PHASES},
+                "total_s": _mean([s.total for s in responded if s.total is not None]),
                 "false_alerts": sum(s.false_alerts for s in group),
                 "reasons": dict(Counter(r.split(" (")[0] for s in group for r in s.reasons).most_common()),
             }
@@ -220,7 +247,7 @@ def markdown(results: dict[str, Any]) -> str:
     lines = ["### Scenario success rate", "", *_outcome_rows(summary), ""]
     for reasoner, r in summary.items():
         lines += [f"### Response time breakdown (s), `{reasoner}`", "",
-                  "Mean over the trials where the phase happened; the total over successes and partials.", "",
+                  "Means over the successes and partials in which the phase happened.", "",
                   *_phase_rows(r), "",
                   f"Reasoning per decision: {r['decisions']} decisions, median {_sec(r['reasoning_ms_p50'], ' ms')}, "
                   f"p95 {_sec(r['reasoning_ms_p95'], ' ms')} (goal < {GOAL_REASONING_P95_MS:g} ms).", ""]
@@ -357,7 +384,12 @@ def main(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
                            actuator_fault_rate=args.actuator_fault_rate,
                            extra=("--no-cameras",) if args.no_cameras else ())
     args.out.mkdir(parents=True, exist_ok=True)
-    results = evaluate(trials, args.out, settings, args.jobs, seeds)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)  # stop the trials as Ctrl-C does
+    try:
+        results = evaluate(trials, args.out, settings, args.jobs, seeds)
+    except KeyboardInterrupt:
+        print("evaluate: interrupted; the running trials were stopped", file=sys.stderr)
+        return 130
     print((args.out / "results.md").read_text(encoding="utf-8"))
     goals = []
     for reasoner, r in results["summary"].items():

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -77,6 +78,22 @@ def test_trial_command_isolates_each_trial(tmp_path: Path) -> None:
     assert flags["--actuator-fault-rate"] == "0.2" and flags["--robots"] == "2"
 
 
+def test_a_hung_trial_is_stopped_with_its_children_and_fails(tmp_path: Path,
+                                                              monkeypatch: pytest.MonkeyPatch) -> None:
+    hang = tmp_path / "hang.py"  # stands in for a launcher whose run never ends; its child neither
+    hang.write_text("import subprocess, sys, time\n"
+                    "child = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(120)'])\n"
+                    "print(child.pid, flush=True)\n"
+                    "time.sleep(120)\n")
+    monkeypatch.setattr(ev, "SIMULATE_FLEET", hang)
+    score = ev.run_trial(ev.Trial("fire", 0, "planner"), tmp_path, ev.RunSettings(timeout_s=3.0))
+    assert score.outcome == "failure" and score.reasons[0] == "timed out (3 s wall)"
+    assert any(r.startswith("unscorable") for r in score.reasons)  # it left no report
+    child = int((tmp_path / "trials" / "fire-planner-0" / "log.txt").read_text().split()[0])
+    time.sleep(0.2)
+    assert not Path(f"/proc/{child}").exists() or "Z" in Path(f"/proc/{child}/stat").read_text().split()[2]
+
+
 # ---------------------------------------------------------------- the real fleet
 
 
@@ -90,7 +107,8 @@ def test_one_real_sync_trial_end_to_end(tmp_path: Path) -> None:
     results = json.loads((out / "results.json").read_text())
     (trial,) = results["trials"]
     assert trial["scenario"] == "intruder" and trial["seed"] == 1 and trial["hazard"] == "intruder_0"
-    assert not any(r.startswith(("unscorable", "crashed", "simulate_fleet.py failed", "timed out")) for r in trial["reasons"])
+    broken = ("unscorable", "crashed", "simulate_fleet.py failed", "timed out")
+    assert not any(r.startswith(broken) for r in trial["reasons"])
     assert trial["outcome"] in ev.OUTCOMES and trial["sim_time"] == 25.0
     report = json.loads((out / "trials" / "intruder-planner-1" / "report.json").read_text())
     assert report["finished"] and report["reasoner"] == "planner" and report["crashed"] == []
