@@ -8,22 +8,23 @@ thermal ones profile the latest thermal frame against the view's baseline (L3).
 from __future__ import annotations
 
 import math
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Annotated, Any
 
 import numpy as np
 
 from robot_agent.decision.context import XY, Percepts, ToolContext
 from robot_agent.decision.tools import Range, ToolError, by_id, distance, rounded, tool, xy_list
-from robot_agent.memory.baselines import MissingBaseline
+from robot_agent.memory.baselines import Baseline, MissingBaseline
 from robot_agent.memory.personnel import Match
 from robot_agent.perception.pipeline import Sighting
 from robot_agent.perception.thermal import (
-    TAU_WARNING_C, ThermalFrameError, anomaly, decode_frame, pipe_profile, profile_against,
+    TAU_WARNING_C, FloatImage, PipeProfile, ThermalFrameError, anomaly, decode_frame, pipe_profile, profile_against,
 )
 from robot_agent.understanding.fire_stage import SMOKE_DENSITIES, FireStageConfig
 from robot_agent.understanding.tracks import Track
 from shared.facility import Pipe
+from shared.messages import ThermalFrame
 
 SAME_OBJECT_M = 3.0
 """A frame's sighting within this of a track is taken for the track's object."""
@@ -205,48 +206,52 @@ def pipe_by_id(ctx: ToolContext, pipe_id: str) -> Pipe:
     return by_id(ctx.facility.pipes, pipe_id, "pipe")
 
 
-def _thermal_image(ctx: ToolContext) -> np.ndarray:
-    frame = ctx.percepts.thermal
-    if frame is None:
+@dataclass(frozen=True)
+class ThermalView:
+    """The latest thermal frame decoded, and the stored baseline of its view (None without one)."""
+
+    frame: ThermalFrame
+    image: FloatImage
+    baseline: Baseline | None
+
+    def pipe_delta(self, pipe: Pipe) -> tuple[PipeProfile, str]:
+        """(profile, reference) of dT along the visible part of a pipe; ToolError when it is out of view.
+
+        Against the view's baseline where one is stored (read at the same arc length, so the
+        robot need not stand where it stood then), else against the pipe's nominal temperature.
+        """
+        now = pipe_profile(self.frame, pipe, temp_c=self.image)
+        if not now.visible:
+            raise ToolError(f"pipe {pipe.id} is not in the thermal camera's view")
+        base = self.baseline
+        if base is not None:
+            base_frame = replace(self.frame, camera_position=base.camera_position, camera_rotation=base.camera_rotation)
+            delta = profile_against(now, pipe_profile(base_frame, pipe, temp_c=base.temp_c))
+            if delta.visible:
+                return delta, "baseline"
+        nominal = np.full_like(self.image, pipe.nominal_temp)
+        return pipe_profile(self.frame, pipe, temp_c=self.image, baseline_c=nominal), "nominal"
+
+
+def thermal_view(ctx: ToolContext) -> ThermalView:
+    """The latest thermal frame and its view's baseline; ToolError without a usable frame."""
+    p, watch = ctx.percepts, ctx.thermal_watch
+    if p.thermal is None:
         raise ToolError("no thermal frame yet")
     try:
-        return decode_frame(frame)
+        image = decode_frame(p.thermal)
     except ThermalFrameError as exc:
         raise ToolError(f"the latest thermal frame is unusable: {exc}") from None
+    baseline = None
+    if watch is not None and p.checkpoint is not None:
+        try:
+            baseline = watch.baselines.for_frame(p.checkpoint, p.thermal)
+        except MissingBaseline:
+            pass  # profiled against the pipe's nominal temperature instead
+    return ThermalView(p.thermal, image, baseline)
 
 
-def _baseline(ctx: ToolContext):
-    """The stored baseline of the view the latest thermal frame looks along, None without one."""
-    p, watch = ctx.percepts, ctx.thermal_watch
-    if watch is None or p.thermal is None or p.checkpoint is None:
-        return None
-    try:
-        return watch.baselines.for_frame(p.checkpoint, p.thermal)
-    except MissingBaseline:
-        return None
-
-
-def pipe_delta(ctx: ToolContext, pipe: Pipe):
-    """(profile, reference) of dT along the visible part of a pipe.
-
-    Against the view's baseline where one is stored (read at the same arc length, so the
-    robot need not stand where it stood then), else against the pipe's nominal temperature.
-    """
-    img = _thermal_image(ctx)
-    frame = ctx.percepts.thermal
-    now = pipe_profile(frame, pipe, temp_c=img)
-    if not now.visible:
-        raise ToolError(f"pipe {pipe.id} is not in the thermal camera's view")
-    base = _baseline(ctx)
-    if base is not None:
-        base_frame = replace(frame, camera_position=base.camera_position, camera_rotation=base.camera_rotation)
-        delta = profile_against(now, pipe_profile(base_frame, pipe, temp_c=base.temp_c))
-        if delta.visible:
-            return delta, "baseline"
-    return pipe_profile(frame, pipe, temp_c=img, baseline_c=np.full_like(img, pipe.nominal_temp)), "nominal"
-
-
-def _peak(profile) -> dict[str, Any]:
+def _peak(profile: PipeProfile) -> dict[str, Any]:
     i = profile.peak_index
     return {"s_m": rounded(profile.peak_s), "position": xy_list(profile.peak_position),
             "temp_c": rounded(profile.temperature[i], 1), "delta_c": rounded(profile.peak_value, 1)}
@@ -263,19 +268,18 @@ def perception_thermal_scan(ctx: ToolContext) -> dict[str, Any]:
     Returns:
         checkpoint, reference ("baseline" or "nominal" where this view has no baseline), tau_warning_c, max_delta_c and warning_pixels (image against the baseline), hot_spots [{pipe_id, s_m, position, temp_c, delta_c}] with dT above tau_warning, pipes_in_view.
     """
-    p = ctx.percepts
-    img = _thermal_image(ctx)
-    tau = tau_warning(ctx)
-    base = _baseline(ctx)
-    out: dict[str, Any] = {"checkpoint": p.checkpoint, "reference": "baseline" if base is not None else "nominal",
-                           "tau_warning_c": tau, "max_delta_c": None, "warning_pixels": None}
-    if base is not None and base.temp_c.shape == img.shape:
-        a = anomaly(img, base.temp_c, tau)
+    view, tau = thermal_view(ctx), tau_warning(ctx)
+    base = view.baseline
+    out: dict[str, Any] = {"checkpoint": ctx.percepts.checkpoint, "tau_warning_c": tau,
+                           "reference": "baseline" if base is not None else "nominal",
+                           "max_delta_c": None, "warning_pixels": None}
+    if base is not None and base.temp_c.shape == view.image.shape:
+        a = anomaly(view.image, base.temp_c, tau)
         out["max_delta_c"], out["warning_pixels"] = rounded(a.max_delta, 1), int(a.mask.sum())
     hot, seen = [], []
     for pipe in ctx.facility.pipes:
         try:
-            profile, _ = pipe_delta(ctx, pipe)
+            profile, _ = view.pipe_delta(pipe)
         except ToolError:
             continue  # out of view
         seen.append(pipe.id)
@@ -296,7 +300,7 @@ def perception_thermal_mapping(ctx: ToolContext, pipe_id: str) -> dict[str, Any]
         pipe_id, medium, nominal_c, reference ("baseline" or "nominal"), visible_m [from, to] (arc length along the pipe), peak {s_m, position, temp_c, delta_c}, profile [[s_m, temp_c, delta_c], ...] (at most 16 samples).
     """
     pipe = pipe_by_id(ctx, pipe_id)
-    profile, reference = pipe_delta(ctx, pipe)
+    profile, reference = thermal_view(ctx).pipe_delta(pipe)
     pick = np.unique(np.linspace(0, len(profile.s) - 1, PROFILE_SAMPLES).round().astype(int))
     return {"pipe_id": pipe.id, "medium": pipe.medium, "nominal_c": pipe.nominal_temp, "reference": reference,
             "visible_m": [rounded(profile.s[0]), rounded(profile.s[-1])], "peak": _peak(profile),
@@ -317,8 +321,9 @@ def perception_thermal_trend(ctx: ToolContext, pipe_id: str) -> dict[str, Any]:
     watch = ctx.thermal_watch
     if watch is None:
         raise ToolError("this robot keeps no hot-spot trends (no thermal watch)")
-    profile, _ = pipe_delta(ctx, pipe_by_id(ctx, pipe_id))
-    t = ctx.percepts.thermal.stamp
+    view = thermal_view(ctx)
+    profile, _ = view.pipe_delta(pipe_by_id(ctx, pipe_id))
+    t = view.frame.stamp
     spot = watch.hot_spots.nearest(profile.peak_position)
     if spot is None or spot.last_seen < t:  # one measurement per image
         spot = watch.hot_spots.update(t, profile.peak_position, profile.peak_value)

@@ -11,7 +11,7 @@ stage. Then act on what was found:
 - stage 3-4, a fire still growing after its power was cut, or any fire among chemicals (it
   can flash over, and from the hazmat standoff depth no longer tracks its stage): emergency
   services, leave the discharge zone (the system floods all of it), then discharge, then come
-  back within sight;
+  back within sight; the power is cut first where the agent is water;
 - the primary action unavailable: another system covering the zone; with none, isolate the
   power anyway and call emergency services; a blocked standoff: another standoff point;
 - then watch every 10 s until two looks in a row find no fire where it was.
@@ -38,6 +38,7 @@ STILL_GROWING_S = 20.0
 """A stage-2 fire still growing this long after its power was cut is treated as stage 3."""
 NO_SPILL = {"hazmat": False, "standoff_m": 5.0, "agents_allowed": None, "sources": []}
 """What to assume when the spill check could not run."""
+WATER_AGENTS = ("sprinkler", "water", "water_mist")
 SUPPRESS = "actuation_fire_suppression"
 ISOLATE = "actuation_power_isolation"
 ALERT = "actuation_alert"
@@ -182,6 +183,16 @@ def isolate_early(f: Fire) -> Decision | None:
     return None
 
 
+def isolate_before_water(f: Fire) -> Decision | None:
+    """Stage 3-4 suppresses first, but not with water on live equipment."""
+    status = f.h.data(SUPPRESS, system_id=f.system, action="status") if f.system else None
+    agent = next((s["agent"] for s in f.site.get("suppression", []) if s["system_id"] == f.system), "")
+    if f.pending and status is not None and status["online"] and agent in WATER_AGENTS:
+        return f.isolate(f"Stage {f.stage}, and {f.system} sprays {agent}: isolate {{circuit}} before water meets "
+                         "live equipment.")
+    return None
+
+
 def prepare_suppression(f: Fire) -> Decision | None:
     system = f.system
     if system is not None and not f.h.tried(SUPPRESS, system_id=system, action="status"):
@@ -249,7 +260,7 @@ def watch(f: Fire) -> Decision:
 
 
 RULES = (hazmat_first, electrical_first, out, tell_control_center, isolate_early, prepare_suppression,
-         without_suppression, emergency_services, retreat_then_discharge, isolate_late, watch_closely)
+         isolate_before_water, without_suppression, emergency_services, retreat_then_discharge, isolate_late, watch_closely)
 """In order: the first that has something to do decides; else the robot watches."""
 
 

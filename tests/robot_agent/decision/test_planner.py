@@ -88,6 +88,20 @@ def test_suppression_offline_uses_another_system_covering_the_zone(tmp_path: Pat
     assert ("suppress", "foam_production") in actions(plant)
     assert [s.arguments["system_id"] for s in r.steps if s.tool == "actuation_fire_suppression"][:2] == \
         ["sprinklers_production", "foam_production"]
+    # Foam on a fully developed fire goes first; the power is cut after it.
+    assert actions(plant).index(("suppress", "foam_production")) < actions(plant).index(("isolate_power",
+                                                                                          "circuit_cnc_a"))
+    assert r.outcome == "resolved"
+
+
+def test_a_fully_developed_fire_under_sprinklers_has_its_power_cut_before_the_water(facility) -> None:
+    plant, inc = fire_scene(facility, (13.0, 10.2), "production_floor", "circuit_cnc_a", (18.5, 10.5, math.pi),
+                            s=0.08)
+    r = run_response(plant, inc, PLANNER, 600)
+    cut = r.steps[first(r, "actuation_power_isolation", circuit_id="circuit_cnc_a")]
+    assert "before water meets live equipment" in cut.thought
+    assert actions(plant).index(("isolate_power", "circuit_cnc_a")) < actions(plant).index(
+        ("suppress", "sprinklers_production"))
     assert r.outcome == "resolved"
 
 
