@@ -27,6 +27,12 @@ def goal_of(step: Step) -> XY:
     return float(step.arguments["x"]), float(step.arguments["y"])
 
 
+def walks(h: History) -> list[Step]:
+    """The go_to steps that named a goal (a model may have called one without)."""
+    return [s for s in h.calls(LOCOMOTION, action="go_to")
+            if all(isinstance(s.arguments.get(k), (int, float)) for k in ("x", "y"))]
+
+
 def walk_state(h: History, go: Step) -> str:
     """"arrived", "failed", "wait" (for the walk) or "check" (its status) after a go_to step."""
     if not go.ok:
@@ -73,7 +79,7 @@ def standoff(h: History, center: XY, radius: float, why: str, keep_away: bool = 
     `keep_away` False walks to the ring even from farther away (to close in on someone).
     """
     query = h.last("knowledge_facility_map", standoff_m=radius, outside_zone=outside_zone)
-    goes = h.calls(LOCOMOTION, action="go_to")
+    goes = walks(h)
     points = [tuple(p["xy"]) for p in query.data["standoff_points"] if p["route_m"] is not None] \
         if query is not None and query.ok else []
     if query is None or (goes and goes[-1].index > query.index and goal_of(goes[-1]) not in points):
@@ -112,7 +118,7 @@ def approach(h: History, target: XY, robot: XY, near_m: float, why: str) -> Deci
     if gap <= near_m + 1.5:
         return f"{gap:.1f} m from them"
     goal = (target[0] + (robot[0] - target[0]) * near_m / gap, target[1] + (robot[1] - target[1]) * near_m / gap)
-    goes = h.calls(LOCOMOTION, action="go_to")
+    goes = walks(h)
     ring = h.last("knowledge_facility_map", standoff_m=near_m, outside_zone="")
     if goes and ring is not None and ring.ok and math.dist(goal_of(ring), target) < 2.0 and \
             goal_of(goes[-1]) in [tuple(p["xy"]) for p in ring.data["standoff_points"]]:

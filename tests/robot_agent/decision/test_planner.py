@@ -4,6 +4,7 @@ electrical fires, suppression offline, a valve that does not respond, blocked pa
 from __future__ import annotations
 
 import math
+import random
 from dataclasses import replace
 from pathlib import Path
 
@@ -13,6 +14,7 @@ from robot_agent.decision.context import Identity
 from robot_agent.decision.orchestra import default_orchestra
 from robot_agent.decision.react import Budget
 from robot_agent.decision.reasoners import make_reasoner
+from robot_agent.decision.reasoners.base import Call
 from shared.facility import Facility, load_facility, parse_facility, resolve_facility_path
 from tests.robot_agent.decision.fakes import actions, fire_scene, first, intruder_scene, pipe_scene, run_response, tools
 
@@ -212,3 +214,52 @@ def test_the_planner_repeats_itself(facility) -> None:
         r = run_response(plant, inc, PLANNER, 600)
         runs.append([(s.stamp, s.tool, dict(s.arguments), s.observation, s.thought) for s in r.steps])
     assert runs[0] == runs[1]
+
+
+class ThenPlanner:
+    """A model that calls random tools with random (schema-valid) arguments, then hands over."""
+
+    name = "model"
+
+    def __init__(self, rng: random.Random, calls: int, words: list[str]) -> None:
+        self.rng, self.calls, self.words = rng, calls, words
+        self.tools = default_orchestra()
+
+    def decide(self, incident, steps, now):
+        if len(steps) >= self.calls:
+            return PLANNER.decide(incident, steps, now)
+        tool = self.tools.get(self.rng.choice(self.tools.names))
+        return Call("random", tool.name, {p.name: self._value(p) for p in tool.params
+                                          if p.required or self.rng.random() < 0.5})
+
+    def _value(self, p):
+        rng = self.rng
+        if p.nullable and rng.random() < 0.3:
+            return None
+        if p.enum:
+            return rng.choice(p.enum)
+        if p.json_type == "number":
+            lo, hi = (p.bounds.lo, p.bounds.hi) if p.bounds else (0.0, 60.0)
+            return rng.uniform(lo, hi)
+        if p.json_type == "integer":
+            return rng.randint(int(p.bounds.lo), int(p.bounds.hi)) if p.bounds else rng.randint(0, 4)
+        if p.json_type == "boolean":
+            return rng.random() < 0.5
+        return rng.choice(self.words)[:p.max_len or 64]
+
+
+def test_the_planner_takes_over_any_history_a_model_leaves_it(facility, tmp_path: Path) -> None:
+    """The llm reasoner's fallback: whatever tools a model called before, the planner goes on."""
+    words = ["fire-1", "person-1", "hotspot-0", "pipe_thermal_oil", "valve_oil_01", "circuit_cnc_a",
+             "sprinklers_production", "quality_lab", "emp_007", "", "nonsense"]
+    rng = random.Random(7)
+    for trial in range(24):
+        kind = trial % 3
+        if kind == 0:
+            plant, inc = fire_scene(facility, (13.0, 10.2), "production_floor", "circuit_cnc_a", (16.0, 10.5, math.pi))
+        elif kind == 1:
+            plant, inc = pipe_scene(facility, tmp_path / str(trial), "valve_oil_01")
+        else:
+            plant, inc = intruder_scene(facility, 23.0, Identity(None, None, False, 4, 0.3))
+        r = run_response(plant, inc, ThenPlanner(rng, rng.randint(1, 12), words), 300)
+        assert r.outcome != "error", r.steps[-1].thought
