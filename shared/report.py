@@ -117,6 +117,7 @@ class RunRecorder:
         self._bms: dict[tuple[str, str, str], Any] | None = None
         self.status: SimStatus | None = None
         self.first_stamp: float | None = None
+        self._last_tick = -1
         self.finished = threading.Event()
         self._sub = session.declare_subscriber(f"{keys.prefix}/**", self._on_sample)
 
@@ -126,7 +127,8 @@ class RunRecorder:
         with self._lock:
             if self.finished.is_set():
                 return  # the run is over: later traffic is shutdown noise
-            self.counts[kind] += 1
+            if kind != "sim.clock":  # ticks are counted once each (`_keep`): the simulator re-sends a slow tick
+                self.counts[kind] += 1
         if kind not in DECODED:
             return
         try:
@@ -166,8 +168,12 @@ class RunRecorder:
             self._keep_pose(msg)
         elif isinstance(msg, BmsState):
             self._keep_bms(msg)
-        elif isinstance(msg, ClockTick) and self.first_stamp is None:
-            self.first_stamp = msg.stamp
+        elif isinstance(msg, ClockTick):
+            if msg.tick > self._last_tick:
+                self._last_tick = msg.tick
+                self.counts["sim.clock"] += 1
+            if self.first_stamp is None:
+                self.first_stamp = msg.stamp
         elif isinstance(msg, SimStatus):
             self.status = msg
             if msg.finished:
