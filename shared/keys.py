@@ -47,6 +47,10 @@ class Keys:
     def task(self, robot_id: str = "*") -> str:
         return self._robot_or_wild(robot_id, "task")
 
+    def goal(self, robot_id: str = "*") -> str:
+        """The control center's GoalTask for a robot."""
+        return self._robot_or_wild(robot_id, "goal")
+
     def checkpoint(self, robot_id: str = "*") -> str:
         return self._robot_or_wild(robot_id, "checkpoint")
 

@@ -211,6 +211,48 @@ class PatrolTask:
         check_id(self.task_id, "task_id")
 
 
+GOAL_KINDS = ("perimeter", "dispatch", "dock")
+"""Why the control center sends a robot somewhere (`GoalTask.kind`)."""
+
+
+@message
+class GoalTask:
+    """The control center sends one robot to a point and has it hold there (`robot/{id}/goal`).
+
+    The robot walks to `goal`, stands there facing `face` and reports mode "dispatched" with
+    this `task_id`, until the control center sends it a PatrolTask (the release) or, with
+    `until` > 0, fleet time reaches `until`; then it patrols again. docs/PROTOCOL.md has the rules.
+
+    Attributes:
+        robot_id: the robot sent.
+        task_id: unique per goal; a robot ignores a task id it already runs.
+        stamp: fleet time of issue.
+        kind: one of GOAL_KINDS: "perimeter" (block a zone's exit), "dispatch" (backup at an
+            incident), "dock" (go and charge).
+        goal: (x, y) to stand at, metres, facility frame.
+        face: (x, y) to face once there (the doorway guarded, the hazard).
+        incident_id: the incident it serves, "" when none or not yet known.
+        until: fleet time at which the robot resumes patrol by itself; 0 holds until released.
+    """
+
+    robot_id: str
+    task_id: str = bounded(max_len=64)
+    stamp: float = bounded(lo=0.0)
+    kind: str = bounded(max_len=16)
+    goal: tuple[float, float]
+    face: tuple[float, float]
+    incident_id: str = bounded("", max_len=48)
+    until: float = bounded(0.0, lo=0.0)
+
+    def __post_init__(self) -> None:
+        check_id(self.robot_id, "robot_id")
+        check_id(self.task_id, "task_id")
+        if self.kind not in GOAL_KINDS:
+            raise ValueError(f"kind {self.kind!r} not one of {GOAL_KINDS}")
+        if self.incident_id:
+            check_id(self.incident_id, "incident_id")
+
+
 @message
 class ClockTick:
     """The simulator's clock (`sim/clock`), one per control tick.

@@ -41,7 +41,7 @@ def _strategy(hint: typing.Any, bounds: codec.Bounds | None) -> st.SearchStrateg
 
 ENUMERATED = {"mode": messages.ROBOT_MODES, "hazard": messages.HAZARDS,
               "status": messages.INCIDENT_STATUSES, "action": messages.BMS_ACTIONS,
-              "channel": messages.NOTIFY_CHANNELS}
+              "channel": messages.NOTIFY_CHANNELS, "kind": messages.GOAL_KINDS}
 """Fields whose strings come from a fixed set."""
 
 
