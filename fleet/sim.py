@@ -496,8 +496,9 @@ def _bms(sim: Simulator, config: SimConfig) -> Bms:
     return Bms(sim.actuators, lambda: sim.stamp, sim.plant_lock, trusted, audit, config.bms_max_skew)
 
 
-COMMAND_WAIT_S = 2.0
-"""Sync mode: how long to wait for a participant's command after its TickDone."""
+COMMAND_WAIT_S = 30.0
+"""Sync mode: how long to wait for a participant's command after its TickDone. Long: keeping
+the previous command makes the run depend on the machine's load (see the agent's SENSOR_WAIT_S)."""
 SUBSCRIBER_WAIT_S = 10.0
 """How long sync mode waits for the agents' sensor subscriptions before tick 0."""
 

@@ -52,8 +52,10 @@ from shared.transport import (
 )
 
 log = logging.getLogger("robot_agent")
-SENSOR_WAIT_S = 5.0
-"""Sync mode: how long to wait for a tick's sensor data before going on without it."""
+SENSOR_WAIT_S = 30.0
+"""Sync mode: how long to wait for a tick's sensor data before going on without it. Long: going
+on without it makes the run depend on the machine's load, so only a simulator that died should
+get here (on a loaded 2-core machine a frame has taken over 5 s)."""
 THERMAL_MAX_AGE_S = 0.5
 """A thermal frame older than this at a checkpoint was taken elsewhere."""
 LISTENER_WAIT_S = 10.0
