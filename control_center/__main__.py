@@ -23,9 +23,12 @@ from control_center.alerts import (
     ESCALATE_AFTER, GROUP_DISTANCE, GROUP_WINDOW, AlertService, check_ack_request, request_ack,
 )
 from control_center.center import CenterConfig, ControlCenter, with_default_listen
+from control_center.dispatch import DISPATCH_HOLD
+from control_center.intruders import LOST_AFTER
 from control_center.store import DEFAULT_DB, AlertStore, StoreError
 from shared.facility import FacilityError
 from shared.keys import DEFAULT_SITE, Keys
+from shared.messages import NOTIFY_CHANNELS
 from shared.transport import add_transport_args, open_session, transport_from_args
 
 DEFAULT_CENTER = "tcp/127.0.0.1:7447"
@@ -56,7 +59,14 @@ def build_parser() -> tuple[argparse.ArgumentParser, frozenset[str]]:
                      help="... if within this many seconds of its latest alert")
     run.add_argument("--webhook-url", default=None, metavar="URL", help="POST escalations here")
     run.add_argument("--webhook-secret-file", default=None, metavar="FILE",
-                     help="file holding the webhook's HMAC secret (required with --webhook-url)")
+                     help="file holding the webhooks' HMAC secret (required with --webhook-url or --notify-url)")
+    run.add_argument("--notify-url", action="append", default=[], metavar="CHANNEL=URL",
+                     help=f"POST notifications of CHANNEL ({', '.join(NOTIFY_CHANNELS)}) here (repeatable); "
+                          "channels without one go to --webhook-url")
+    run.add_argument("--intruder-lost-after", type=float, default=LOST_AFTER, metavar="S",
+                     help="release an intruder perimeter after this many seconds without a sighting")
+    run.add_argument("--dispatch-hold", type=float, default=DISPATCH_HOLD, metavar="S",
+                     help="most seconds a dispatched backup robot holds its post")
     add_transport_args(run, default_mode="router")
     run.set_defaults(func=cmd_run)
 
@@ -76,6 +86,22 @@ def build_parser() -> tuple[argparse.ArgumentParser, frozenset[str]]:
     add_transport_args(ack, default_mode="peer")
     ack.set_defaults(func=cmd_ack)
     return parser, frozenset(sub.choices)
+
+
+def parse_notify_urls(values: Sequence[str]) -> dict[str, str]:
+    """channel -> URL from `--notify-url CHANNEL=URL` values; ValueError names a bad one."""
+    urls = {}
+    for value in values:
+        channel, sep, url = value.partition("=")
+        if not sep or channel not in NOTIFY_CHANNELS:
+            raise ValueError(f"--notify-url {value!r}: expected CHANNEL=URL with CHANNEL one of "
+                             f"{', '.join(NOTIFY_CHANNELS)}")
+        if not url.startswith(("http://", "https://")):
+            raise ValueError(f"--notify-url {value!r}: the URL must be http:// or https://")
+        if channel in urls:
+            raise ValueError(f"--notify-url: channel {channel} given twice")
+        urls[channel] = url
+    return urls
 
 
 def cmd_alerts(args: argparse.Namespace) -> int:
@@ -163,9 +189,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     logging.basicConfig(level=args.log_level, format="%(asctime)s %(name)s %(levelname)s: %(message)s")
     logging.getLogger("websockets").setLevel(logging.WARNING)  # one line per browser tab otherwise
     secret = b""
-    if args.webhook_url:
+    try:
+        notify_urls = parse_notify_urls(args.notify_url)
+    except ValueError as exc:
+        print(f"control center: {exc}", file=sys.stderr)
+        return 2
+    if args.webhook_url or notify_urls:
         if not args.webhook_secret_file:
-            print("control center: --webhook-url needs --webhook-secret-file", file=sys.stderr)
+            print("control center: --webhook-url and --notify-url need --webhook-secret-file", file=sys.stderr)
             return 2
         try:
             secret = Path(args.webhook_secret_file).read_bytes().strip()
@@ -175,9 +206,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         if not secret:
             print("control center: the webhook secret file is empty", file=sys.stderr)
             return 2
-    if args.escalate_after <= 0 or args.group_distance <= 0 or args.group_window <= 0:
-        print("control center: --escalate-after, --group-distance and --group-window must be positive",
-              file=sys.stderr)
+    if min(args.escalate_after, args.group_distance, args.group_window, args.intruder_lost_after,
+           args.dispatch_hold) <= 0:
+        print("control center: --escalate-after, --group-distance, --group-window, --intruder-lost-after and "
+              "--dispatch-hold must be positive", file=sys.stderr)
         return 2
     config = CenterConfig(
         facility=args.facility, site=args.site,
@@ -185,7 +217,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         sync=args.sync, seed=args.seed, headless=args.headless,
         ui_host=args.ui_host, ui_port=args.ui_port, db=args.db, escalate_after=args.escalate_after,
         group_distance=args.group_distance, group_window=args.group_window,
-        webhook_url=args.webhook_url, webhook_secret=secret,
+        webhook_url=args.webhook_url, webhook_secret=secret, notify_urls=notify_urls,
+        intruder_lost_after=args.intruder_lost_after, dispatch_hold=args.dispatch_hold,
     )
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):

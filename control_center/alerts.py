@@ -27,13 +27,14 @@ import threading
 import time
 import urllib.error
 import urllib.request
-from collections.abc import Callable
-from dataclasses import dataclass, replace
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import zenoh
 
 from control_center.store import AckRow, AlertRow, AlertStore, IncidentRow
+from control_center.timeline import TimelineEntry, incident_timeline
 from shared.codec import WireError
 from shared.keys import Keys
 from shared.messages import ID_PATTERN, Alert, AlertAck, AlertReceipt, IncidentUpdate
@@ -212,6 +213,8 @@ class AlertsView:
 
     alerts: tuple[AlertView, ...] = ()
     incidents: tuple[IncidentRow, ...] = ()
+    timelines: Mapping[str, tuple[TimelineEntry, ...]] = field(default_factory=dict)
+    """incident id -> its timeline, for every incident in `incidents`."""
 
 
 @dataclass(frozen=True)
@@ -254,6 +257,7 @@ class AlertService:
         self._view_built = -math.inf
         self._view_version = -1
         self._decls: list[Any] = []
+        self._filed: list[tuple[Alert, str]] = []
 
     # ------------------------------------------------------------- zenoh side
 
@@ -295,8 +299,12 @@ class AlertService:
 
     # ------------------------------------------------------------- loop side
 
-    def step(self, now: float) -> None:
-        """Take in every alert that arrived, then escalate what is overdue."""
+    def step(self, now: float) -> list[tuple[Alert, str]]:
+        """Take in every alert that arrived, then escalate what is overdue.
+
+        Returns:
+            (alert, incident id) of each alert stored for the first time since the last step.
+        """
         with self._lock:
             self._now = now
             while True:
@@ -306,6 +314,8 @@ class AlertService:
                     break
                 self.ingest(alert, now)
             self.escalate(now)
+            filed, self._filed = self._filed, []
+            return filed
 
     def ingest(self, alert: Alert, now: float) -> str:
         """Store an alert (once), receipt it (every time) and file it; returns its incident id."""
@@ -326,6 +336,7 @@ class AlertService:
                      alert.severity, alert.robot_id, incident.incident_id, " (new)" if new else "")
             self._receipt(alert.alert_id, incident.incident_id, now)
             self._publish_incident(incident)
+            self._filed.append((alert, incident.incident_id))
             return incident.incident_id
 
     def _file(self, alert: Alert, now: float) -> tuple[IncidentRow, bool]:
@@ -424,6 +435,11 @@ class AlertService:
             put(self.session, self.keys.incident(inc.incident_id), update)
         return update
 
+    def changed(self) -> None:
+        """Something the map shows changed elsewhere (a notification, a goal): rebuild the view."""
+        with self._lock:
+            self._version += 1
+
     # ------------------------------------------------------------- the map's view
 
     def view(self) -> AlertsView:
@@ -432,7 +448,11 @@ class AlertService:
             fresh = time.monotonic() - self._view_built < VIEW_REFRESH
             if self._view is not None and fresh and self._view_version == self._version:
                 return self._view
-            self._view = build_view(self.store.alerts(), self.store.open_incidents())
+            alerts, incidents = self.store.alerts(), self.store.open_incidents()
+            notifications = self.store.notifications()
+            timelines = {i.incident_id: incident_timeline(i.incident_id, alerts, notifications,
+                                                          self.store.actions(i.incident_id)) for i in incidents}
+            self._view = build_view(alerts, incidents, timelines)
             self._view_version, self._view_built = self._version, time.monotonic()
             return self._view
 
@@ -449,14 +469,16 @@ def sort_alerts(rows: list[AlertView]) -> list[AlertView]:
     return sorted(rows, key=lambda a: (bool(a.acknowledged_by), -a.severity, -a.stamp, a.alert_id))
 
 
-def build_view(alerts: list[AlertRow], incidents: list[IncidentRow]) -> AlertsView:
+def build_view(alerts: list[AlertRow], incidents: list[IncidentRow],
+               timelines: Mapping[str, tuple[TimelineEntry, ...]] | None = None) -> AlertsView:
+    """The map's view of `alerts` and the open `incidents` (with their timelines, if given)."""
     by_id = {i.incident_id: i for i in incidents}
     views = [AlertView(
         alert_id=a.alert_id, robot_id=a.robot_id, stamp=a.stamp, hazard=a.hazard, severity=a.severity,
         stage=a.stage, summary=a.summary, rgb_jpeg=a.rgb_jpeg, thermal_jpeg=a.thermal_jpeg,
         incident_id=a.incident_id, status=alert_status(a, by_id.get(a.incident_id)),
         acknowledged_by=a.acknowledged_by) for a in alerts]
-    return AlertsView(tuple(sort_alerts(views)[:PANEL_ALERTS]), tuple(incidents))
+    return AlertsView(tuple(sort_alerts(views)[:PANEL_ALERTS]), tuple(incidents), dict(timelines or {}))
 
 
 def _incident_json(update: IncidentUpdate) -> dict[str, Any]:

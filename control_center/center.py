@@ -1,9 +1,10 @@
 """The control center: registry, patrol planning and the web map on one loop and one clock.
 
-Each tick: take in what arrived (`FleetRegistry.update`), re-split the patrol if the set of
-live robots changed, re-send any task a robot does not report running (once per fleet second
-at most, so a lost message heals), hand the web map a snapshot, and in sync mode report the
-tick done.
+Each tick: take in what arrived (`FleetRegistry.update`), file alerts and store
+notifications, let the perimeter and dispatch hold robots to goals or release them
+(`GoalBook`), re-split the patrol among the robots no goal holds if that set changed, re-send
+any task or goal a robot does not report running (once per fleet second at most, so a lost
+message heals), hand the web map a snapshot, and in sync mode report the tick done.
 """
 
 from __future__ import annotations
@@ -12,12 +13,17 @@ import dataclasses
 import logging
 import secrets
 import threading
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import zenoh
 
 from control_center.alerts import ESCALATE_AFTER, GROUP_DISTANCE, GROUP_WINDOW, AlertService, WebhookSender
+from control_center.dispatch import DISPATCH_HOLD, Dispatcher
+from control_center.goals import GoalBook
+from control_center.intruders import LOST_AFTER, PerimeterService
+from control_center.notifications import NotificationService
 from control_center.patrol import PatrolPlanner
 from control_center.registry import STATE_TIMEOUT, FleetRegistry
 from control_center.snapshot import FleetSnapshot, RobotView
@@ -25,7 +31,7 @@ from control_center.store import DEFAULT_DB, AlertStore
 from shared.clock import Clock, RealtimeClock, SyncClock
 from shared.facility import Facility, load_facility
 from shared.keys import CONTROL_CENTER, DEFAULT_SITE, Keys
-from shared.messages import PatrolTask, check_id
+from shared.messages import NOTIFY_CHANNELS, GoalTask, PatrolTask, check_id
 from shared.transport import TransportConfig, open_session, put
 
 if TYPE_CHECKING:
@@ -57,8 +63,12 @@ class CenterConfig:
         group_distance: metres within which alerts of one hazard join an open incident.
         group_window: seconds within which they must follow its latest alert.
         escalate_after: seconds an incident may stay unacknowledged.
-        webhook_url: escalations are POSTed here, signed with `webhook_secret`.
+        webhook_url: escalations are POSTed here, signed with `webhook_secret`, and so are
+            notifications of channels without their own URL.
         webhook_secret: the HMAC key of the webhook.
+        notify_urls: channel -> URL that receives that channel's notifications.
+        intruder_lost_after: fleet seconds without a sighting before a perimeter is released.
+        dispatch_hold: fleet seconds a dispatched backup holds its post at most.
     """
 
     facility: str = "default"
@@ -75,6 +85,9 @@ class CenterConfig:
     escalate_after: float = ESCALATE_AFTER
     webhook_url: str | None = None
     webhook_secret: bytes = b""
+    notify_urls: Mapping[str, str] = field(default_factory=dict)
+    intruder_lost_after: float = LOST_AFTER
+    dispatch_hold: float = DISPATCH_HOLD
 
 
 class ControlCenter:
@@ -91,6 +104,9 @@ class ControlCenter:
         self.keys = Keys(config.site)
         self.planner = PatrolPlanner(self.facility, seed=config.seed)
         self.store = AlertStore(config.db)
+        # Task ids must differ from a previous control center's, or a robot still running an
+        # old task with the same id would ignore the new one; sync runs stay reproducible.
+        self._run_tag = f"{config.seed & 0xFFFF:04x}" if config.sync else secrets.token_hex(2)
         try:
             self.session: zenoh.Session = open_session(config.transport)
         except BaseException:
@@ -102,6 +118,17 @@ class ControlCenter:
                                        group_window=config.group_window, escalate_after=config.escalate_after,
                                        realtime=not config.sync, webhook=webhook)
             self.alerts.attach(self.session)
+            self.notifications = NotificationService(
+                self.store, self.keys, routes=_notify_routes(config, webhook), lockstep=config.sync,
+                on_stored=self.alerts.changed)
+            self.notifications.attach(self.session)
+            self.goals = GoalBook(self.store, self._run_tag)
+            self.perimeter = PerimeterService(self.facility, self.keys, self.store,
+                                              lost_after=config.intruder_lost_after, lockstep=config.sync)
+            self.perimeter.attach(self.session)
+            self.dispatcher = Dispatcher(self.facility, self.keys, self.store, hold=config.dispatch_hold,
+                                         lockstep=config.sync)
+            self.dispatcher.attach(self.session)
             self.registry = FleetRegistry(self.keys, state_timeout=None if config.sync else STATE_TIMEOUT,
                                           lockstep=config.sync)
             self.registry.attach(self.session)
@@ -114,12 +141,10 @@ class ControlCenter:
             self.session.close()  # its declarations go with it
             self.store.close()
             raise
-        # Task ids must differ from a previous control center's, or a robot still running an
-        # old task with the same id would ignore the new one; sync runs stay reproducible.
-        self._run_tag = f"{config.seed & 0xFFFF:04x}" if config.sync else secrets.token_hex(2)
         self._epoch = 0
         self._tasks: dict[str, PatrolTask] = {}
-        self._sent_at: dict[str, float] = {}
+        self._sent: dict[str, tuple[str, float]] = {}
+        """robot id -> (task id, fleet time) of the latest task or goal sent to it."""
 
     def __enter__(self) -> ControlCenter:
         return self
@@ -129,7 +154,7 @@ class ControlCenter:
 
     @property
     def tasks(self) -> dict[str, PatrolTask]:
-        """The current assignment, robot id -> task."""
+        """The current patrol assignment, robot id -> task (robots held by a goal have none)."""
         return dict(self._tasks)
 
     def run(self, stop: threading.Event) -> None:
@@ -146,16 +171,27 @@ class ControlCenter:
         update = self.registry.update(now)
         for v in update.visits:
             log.debug("%s visited %s at %.1f", v.robot_id, v.checkpoint_id, v.stamp)
-        if update.membership_changed:
+        filed = self.alerts.step(now)
+        self.notifications.step(now)
+        before = self.goals.held
+        for r in update.left:
+            self.goals.release(r, now, "robot left")
+        robots = {r: self.registry.record(r).state for r in self.registry.live}
+        self.perimeter.step(now, robots, self.goals)  # type: ignore[arg-type]
+        self.dispatcher.step(now, filed, robots, self.goals)  # type: ignore[arg-type]
+        held = self.goals.held
+        if held != before:
+            self.alerts.changed()
+        if update.membership_changed or held.keys() != before.keys():
             self._replan(now)
         self._heal(now)
-        self.alerts.step(now)
         if self.webmap is not None:
             self.webmap.show(self._snapshot(now))
             self.webmap.show_alerts(self.alerts.view())
 
     def _replan(self, now: float) -> None:
-        live = self.registry.live
+        # Robots held by a goal are out of the patrol; releasing one re-plans it back in.
+        live = [r for r in self.registry.live if self.goals.task(r) is None]
         poses = {}
         for r in live:
             pose = self.registry.record(r).state.pose
@@ -166,7 +202,6 @@ class ControlCenter:
             r: PatrolTask(robot_id=r, task_id=self._task_id(r), checkpoints=list(plan.loops[r]), stamp=now)
             for r in live
         }
-        self._sent_at = {}
         log.info("patrol epoch %d for %d robots, longest loop %.1f m: %s", self._epoch, len(live),
                  plan.longest, {r: f"{len(plan.loops[r])} cps, {plan.lengths[r]:.1f} m" for r in live})
 
@@ -177,20 +212,22 @@ class ControlCenter:
         return task_id
 
     def _heal(self, now: float) -> None:
-        for r, task in self._tasks.items():
+        for r in self.registry.live:
+            goal = self.goals.task(r)
+            task: PatrolTask | GoalTask | None = goal or self._tasks.get(r)
             state = self.registry.record(r).state
-            if state is not None and state.task_id == task.task_id:
+            if task is None or (state is not None and state.task_id == task.task_id):
                 continue
-            sent = self._sent_at.get(r)
-            if sent is None or now - sent >= TASK_RESEND_PERIOD:
-                put(self.session, self.keys.task(r), task)
-                self._sent_at[r] = now
+            sent = self._sent.get(r)
+            if sent is None or sent[0] != task.task_id or now - sent[1] >= TASK_RESEND_PERIOD:
+                put(self.session, self.keys.goal(r) if goal else self.keys.task(r), task)
+                self._sent[r] = (task.task_id, now)
 
     def _snapshot(self, now: float) -> FleetSnapshot:
         views = []
         for r in self.registry.live:
             rec = self.registry.record(r)
-            task = self._tasks.get(r)
+            task = self.goals.task(r) or self._tasks.get(r)
             views.append(RobotView(rec.state, task.task_id if task else "", rec.last_seen))
         visits = {cp: v.stamp for cp, v in self.registry.last_visits.items()}
         return FleetSnapshot(now, self.config.sync, tuple(views), visits)
@@ -200,10 +237,26 @@ class ControlCenter:
         if self.webmap is not None:
             self.webmap.close()
         self.clock.close()
+        self.dispatcher.close()
+        self.perimeter.close()
+        self.notifications.close()
         self.alerts.close()
         self.registry.close()
         self.session.close()
         self.store.close()
+
+
+def _notify_routes(config: CenterConfig, webhook: WebhookSender | None) -> dict[str, WebhookSender]:
+    """Channel -> the sender of its notifications: its own URL, else the escalation webhook's."""
+    senders = {config.webhook_url: webhook} if config.webhook_url and webhook else {}
+    routes = {}
+    for channel in NOTIFY_CHANNELS:
+        url = config.notify_urls.get(channel) or config.webhook_url
+        if url:
+            if url not in senders:
+                senders[url] = WebhookSender(url, config.webhook_secret)
+            routes[channel] = senders[url]
+    return routes
 
 
 def _open_webmap(facility: Facility, config: CenterConfig) -> WebMap:

@@ -120,6 +120,18 @@ class GeodesicMap:
         d = self.checkpoint_fields[:, self.cell_of(point)]
         return np.where(np.isfinite(d), d, UNREACHABLE)
 
+    def field(self, point: Sequence[float]) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int32]]:
+        """One Dijkstra from a world (x, y) point: (walking distance to every flat cell, metres,
+        inf where unreachable; each cell's predecessor on its shortest path from the point, so
+        following predecessors from a cell walks towards the point)."""
+        return dijkstra(self._graph, directed=False, indices=self.cell_of(point), return_predecessors=True)
+
+    def centre_of(self, cell: int) -> tuple[float, float]:
+        """World (x, y) of a flat cell's centre."""
+        i, j = divmod(int(cell), self._shape[1])
+        return (float(self._origin[0] + (j + 0.5) * self.resolution),
+                float(self._origin[1] + (i + 0.5) * self.resolution))
+
     def distance(self, a: Sequence[float], b: Sequence[float]) -> float:
         """Walking distance between two world points, metres (one Dijkstra; not for hot loops)."""
         d = dijkstra(self._graph, directed=False, indices=self.cell_of(a))[self.cell_of(b)]

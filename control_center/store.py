@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from shared.messages import Alert
+from shared.messages import Alert, Notification
 
 SCHEMA_VERSION = 1
 DEFAULT_DB = "./safeguard.db"
@@ -85,6 +85,26 @@ CREATE TABLE IF NOT EXISTS operator_actions (
     target TEXT NOT NULL,
     detail TEXT NOT NULL
 );
+CREATE TABLE IF NOT EXISTS notifications (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    robot_id TEXT NOT NULL,
+    channel TEXT NOT NULL,
+    alert_id TEXT NOT NULL,
+    stamp REAL NOT NULL,
+    text TEXT NOT NULL,
+    received REAL NOT NULL,
+    UNIQUE (robot_id, channel, alert_id, stamp)
+);
+CREATE INDEX IF NOT EXISTS notifications_alert ON notifications(alert_id);
+CREATE TABLE IF NOT EXISTS incident_actions (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    incident_id TEXT NOT NULL,
+    stamp REAL NOT NULL,
+    robot_id TEXT NOT NULL,
+    action TEXT NOT NULL,
+    detail TEXT NOT NULL
+);
+CREATE INDEX IF NOT EXISTS actions_incident ON incident_actions(incident_id);
 CREATE TABLE IF NOT EXISTS audit_log (
     id INTEGER PRIMARY KEY AUTOINCREMENT,
     stamp REAL NOT NULL,
@@ -148,6 +168,38 @@ class AckRow:
     note: str
     stamp: float
     source: str
+
+
+@dataclass(frozen=True)
+class NotificationRow:
+    """One notification a robot asked for, with the incident of its alert ("" until stored)."""
+
+    robot_id: str
+    channel: str
+    alert_id: str
+    stamp: float
+    text: str
+    received: float
+    incident_id: str = ""
+
+
+@dataclass(frozen=True)
+class ActionRow:
+    """One thing the control center did for an incident (a goal issued or released).
+
+    Attributes:
+        incident_id: the incident, "" when it was not known yet.
+        stamp: fleet time.
+        robot_id: the robot it concerned.
+        action: what, e.g. "dispatch", "perimeter", "release".
+        detail: the particulars, JSON-able.
+    """
+
+    incident_id: str
+    stamp: float
+    robot_id: str
+    action: str
+    detail: dict[str, Any]
 
 
 class AlertStore:
@@ -247,6 +299,13 @@ class AlertStore:
             row = self._db.execute("SELECT * FROM incidents WHERE incident_id = ?", (incident_id,)).fetchone()
         return None if row is None else _incident(row)
 
+    def incident_of_alert(self, alert_id: str) -> IncidentRow | None:
+        """The incident an alert is filed under, None if the alert is not stored."""
+        with self._lock:
+            row = self._db.execute("SELECT i.* FROM incidents i JOIN alerts a ON a.incident_id = i.incident_id"
+                                   " WHERE a.alert_id = ?", (alert_id,)).fetchone()
+        return None if row is None else _incident(row)
+
     def update_incident(self, inc: IncidentRow, event: str, detail: dict[str, Any]) -> None:
         """Write an incident's new state and an audit line in one transaction."""
         with self._tx() as db:
@@ -344,6 +403,46 @@ class AlertStore:
         with self._lock:
             return list(self._db.execute(
                 "SELECT stamp, operator, action, target, detail FROM operator_actions ORDER BY id"))
+
+    # ------------------------------------------------------------- notifications and actions
+
+    def add_notification(self, n: Notification, received: float) -> bool:
+        """Store a notification once per (robot, channel, alert, stamp); False if it was stored."""
+        with self._tx() as db:
+            cur = db.execute(
+                "INSERT OR IGNORE INTO notifications (robot_id, channel, alert_id, stamp, text, received)"
+                " VALUES (?,?,?,?,?,?)", (n.robot_id, n.channel, n.alert_id, n.stamp, n.text, received))
+            if cur.rowcount == 0:
+                return False
+            _audit(db, received, "notification_stored", {"robot_id": n.robot_id, "channel": n.channel,
+                                                         "alert_id": n.alert_id})
+        return True
+
+    def notifications(self, incident_id: str | None = None) -> list[NotificationRow]:
+        """Notifications oldest first, optionally only those about one incident's alerts."""
+        sql = ("SELECT n.robot_id, n.channel, n.alert_id, n.stamp, n.text, n.received, COALESCE(a.incident_id, '')"
+               " FROM notifications n LEFT JOIN alerts a ON a.alert_id = n.alert_id")
+        args: tuple[Any, ...] = ()
+        if incident_id is not None:
+            sql, args = sql + " WHERE a.incident_id = ?", (incident_id,)
+        with self._lock:
+            return [NotificationRow(*r) for r in self._db.execute(sql + " ORDER BY n.stamp, n.id", args)]
+
+    def add_action(self, action: ActionRow) -> None:
+        """Record an action with its incident, and in the audit log."""
+        detail = json.dumps(action.detail, sort_keys=True)
+        with self._tx() as db:
+            db.execute("INSERT INTO incident_actions (incident_id, stamp, robot_id, action, detail) VALUES (?,?,?,?,?)",
+                       (action.incident_id, action.stamp, action.robot_id, action.action, detail))
+            _audit(db, action.stamp, f"goal_{action.action}", {"incident_id": action.incident_id,
+                                                               "robot_id": action.robot_id, **action.detail})
+
+    def actions(self, incident_id: str) -> list[ActionRow]:
+        """An incident's actions, oldest first."""
+        with self._lock:
+            rows = self._db.execute("SELECT incident_id, stamp, robot_id, action, detail FROM incident_actions"
+                                    " WHERE incident_id = ? ORDER BY stamp, id", (incident_id,)).fetchall()
+        return [ActionRow(i, s, r, a, json.loads(d)) for i, s, r, a, d in rows]
 
     # ------------------------------------------------------------- audit
 

@@ -59,6 +59,9 @@ HAZARD_COLOURS: dict[str, Rgb] = {
     "fire": (255, 59, 48), "smoke": (160, 160, 170), "thermal": (255, 149, 0),
     "intruder": (175, 82, 222), "fall": (255, 204, 0), "other": (90, 200, 250),
 }
+TIMELINE_EMPTY = "_No open incidents._"
+TIMELINE_INCIDENTS = 5
+"""Most incidents the timeline shows, most recently updated first."""
 EVIDENCE_WIDTH = 240
 """Pixels: evidence images are scaled down to this width for the panel."""
 AckCallback = Callable[[str, str, str], AckResult]
@@ -110,6 +113,7 @@ class _WebMapState:
     thread: threading.Thread | None = None
     alerts_folder: viser.GuiFolderHandle | None = None
     alerts_summary: viser.GuiMarkdownHandle | None = None
+    timeline: viser.GuiMarkdownHandle | None = None
     alert_rows: dict[str, _AlertRow] = field(default_factory=dict)
     hazards: dict[str, _HazardNodes] = field(default_factory=dict)
     pending_alerts: AlertsView | None = None
@@ -148,10 +152,12 @@ class WebMap:
             status = server.gui.add_markdown("")
         with server.gui.add_folder("Alerts") as alerts_folder:
             alerts_summary = server.gui.add_markdown("_No alerts._")
+        with server.gui.add_folder("Incident timeline"):
+            timeline = server.gui.add_markdown(TIMELINE_EMPTY)
         with server.gui.add_folder("Legend", expand_by_default=True):
             server.gui.add_html(legend_html(facility))
         self._state = _WebMapState(server, markers, status, summary, alerts_folder=alerts_folder,
-                                   alerts_summary=alerts_summary)
+                                   alerts_summary=alerts_summary, timeline=timeline)
         self._state.thread = threading.Thread(target=self._render_loop, name="webmap", daemon=True)
         self._state.thread.start()
 
@@ -312,6 +318,9 @@ class WebMap:
                        + (f", **{escalated} ESCALATED**" if escalated else "")) if view.alerts else "_No alerts._"
             if st.alerts_summary is not None and st.alerts_summary.content != summary:
                 st.alerts_summary.content = summary
+            timeline = timeline_markdown(view)
+            if st.timeline is not None and st.timeline.content != timeline:
+                st.timeline.content = timeline
             live = {i.incident_id for i in view.incidents}
             for gone in sorted(set(st.hazards) - live):
                 nodes = st.hazards.pop(gone)
@@ -406,10 +415,27 @@ def _alert_markdown(a: AlertView) -> str:
         status = "**ESCALATED** (unacknowledged)"
     else:
         status = f"**{a.status}**"
-    when = (f"{a.stamp:.1f} s (sim)" if a.stamp < 1e8 else time.strftime("%H:%M:%S", time.localtime(a.stamp)))
     summary = a.summary.replace("|", "/") or "_no summary_"
-    return (f"**{a.hazard}** · severity {a.severity:.0%}{stage} · robot **{a.robot_id}** · {when}  \n"
+    return (f"**{a.hazard}** · severity {a.severity:.0%}{stage} · robot **{a.robot_id}** · {_when(a.stamp)}  \n"
             f"{summary}  \nincident {a.incident_id} · {status}")
+
+
+def _when(stamp: float) -> str:
+    # Sync runs stamp simulation seconds, real time Unix time.
+    return f"{stamp:.1f} s (sim)" if stamp < 1e8 else time.strftime("%H:%M:%S", time.localtime(stamp))
+
+
+def timeline_markdown(view: AlertsView) -> str:
+    """The open incidents' timelines as markdown, most recently updated incident first."""
+    incidents = sorted(view.incidents, key=lambda i: (-i.updated, i.incident_id))[:TIMELINE_INCIDENTS]
+    if not incidents:
+        return TIMELINE_EMPTY
+    blocks = []
+    for inc in incidents:
+        lines = [f"**{inc.incident_id}** · {inc.hazard} · {inc.status}"]
+        lines += [f"- {_when(e.stamp)} · {e.text.replace('|', '/')}" for e in view.timelines.get(inc.incident_id, ())]
+        blocks.append("\n".join(lines))
+    return "\n\n".join(blocks)
 
 
 def _decode_jpeg(data: bytes) -> np.ndarray | None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import http.server
 import os
 import queue
 import signal
@@ -15,7 +16,7 @@ import pytest
 import zenoh
 
 from shared.keys import Keys
-from shared.messages import PatrolTask, Pose2D, RobotState, Twist2D
+from shared.messages import GoalTask, PatrolTask, Pose2D, RobotState, Twist2D
 from shared.transport import DropCounter, TransportConfig, open_session, put, typed_handler
 from tests.support import procs
 
@@ -123,8 +124,10 @@ def wait_until() -> Callable[..., None]:
 class TestRobot:
     """A stand-in robot agent on a real session: liveliness token, RobotState, task echo.
 
-    It reports the task id of the latest PatrolTask it received, as a robot agent does, so
-    the control center sees its assignment acknowledged.
+    It reports the task id of the latest PatrolTask or GoalTask it received, as a robot agent
+    does, so the control center sees its assignment acknowledged. Holding a goal it reports
+    mode "dispatched" and stands on the goal (it walks there in no time); a PatrolTask
+    releases it (docs/PROTOCOL.md, *Goals*).
     """
 
     __test__ = False  # not a test class, despite the name
@@ -135,10 +138,23 @@ class TestRobot:
         self.session, self.keys, self.robot_id, self.xy, self.mode = session, keys, robot_id, xy, mode
         self.yaw, self.path = yaw, list(path)
         self.tasks: list[PatrolTask] = []
+        self.goals: list[GoalTask] = []
+        self.holding: GoalTask | None = None
         self._drops = DropCounter()
-        self._sub = session.declare_subscriber(
-            keys.task(robot_id), typed_handler(PatrolTask, lambda _k, t: self.tasks.append(t), self._drops))
+        self._subs = [
+            session.declare_subscriber(keys.task(robot_id), typed_handler(PatrolTask, self._on_task, self._drops)),
+            session.declare_subscriber(keys.goal(robot_id), typed_handler(GoalTask, self._on_goal, self._drops)),
+        ]
         self._token: zenoh.LivelinessToken | None = session.liveliness().declare_token(keys.alive(robot_id))
+
+    def _on_task(self, _key: str, task: PatrolTask) -> None:
+        self.tasks.append(task)
+        self.holding = None
+
+    def _on_goal(self, _key: str, goal: GoalTask) -> None:
+        self.goals.append(goal)
+        self.holding = goal
+        self.xy = goal.goal
 
     @property
     def task(self) -> PatrolTask | None:
@@ -147,11 +163,12 @@ class TestRobot:
 
     def publish_state(self, stamp: float) -> None:
         """Publish one RobotState at fleet time `stamp`."""
-        task = self.task
+        task, goal = self.task, self.holding
         put(self.session, self.keys.state(self.robot_id), RobotState(
             robot_id=self.robot_id, stamp=stamp, pose=Pose2D(x=self.xy[0], y=self.xy[1], yaw=self.yaw),
-            twist=Twist2D(), mode=self.mode, task_id=task.task_id if task else "",
-            goal_checkpoint=task.checkpoints[0] if task and task.checkpoints else "",
+            twist=Twist2D(), mode="dispatched" if goal else self.mode,
+            task_id=goal.task_id if goal else task.task_id if task else "",
+            goal_checkpoint=task.checkpoints[0] if task and task.checkpoints and not goal else "",
             path=self.path, battery=0.87))
 
     def leave(self) -> None:
@@ -177,3 +194,61 @@ def make_robot(connect: Callable[[int], zenoh.Session]) -> Iterator[Callable[...
     yield make
     for r in robots:
         r.leave()
+
+
+@pytest.fixture
+def publish_states(make_robot: Callable[..., TestRobot]) -> Iterator[Callable[[list[TestRobot]], None]]:
+    """Returns `publish_states(robots)`: a thread publishes each listed robot's state at 10 Hz
+    (wall-clock stamps) until teardown; the list may change meanwhile."""
+    stop = threading.Event()
+    threads: list[threading.Thread] = []
+
+    def start(robots: list[TestRobot]) -> None:
+        def run() -> None:
+            while not stop.is_set():
+                for r in list(robots):
+                    r.publish_state(time.time())
+                stop.wait(0.1)
+
+        threads.append(threading.Thread(target=run, daemon=True))
+        threads[-1].start()
+
+    yield start
+    stop.set()
+    for t in threads:
+        t.join()
+
+
+class WebhookReceiver(http.server.BaseHTTPRequestHandler):
+    """A real local HTTP endpoint: each POST's (headers, body) goes to `received`."""
+
+    received: queue.Queue[tuple[dict[str, str], bytes]]
+    fail_first: threading.Event
+
+    def do_POST(self) -> None:  # noqa: N802 - http.server's name
+        body = self.rfile.read(int(self.headers["Content-Length"]))
+        if self.fail_first.is_set():  # the first attempt fails: the sender must retry
+            self.fail_first.clear()
+            self.send_response(503)
+            self.end_headers()
+            return
+        self.received.put(({k.lower(): v for k, v in self.headers.items()}, body))
+        self.send_response(204)
+        self.end_headers()
+
+    def log_message(self, *_args: object) -> None:
+        pass
+
+
+@pytest.fixture
+def webhook_receiver() -> Iterator[tuple[str, type[WebhookReceiver]]]:
+    """A webhook receiver on 127.0.0.1: (its URL, its handler class holding `received` and
+    `fail_first`)."""
+    handler = type("Receiver", (WebhookReceiver,), {"received": queue.Queue(), "fail_first": threading.Event()})
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    yield f"http://127.0.0.1:{server.server_address[1]}/hooks/safeguard", handler
+    server.shutdown()
+    server.server_close()
+

@@ -2,10 +2,7 @@
 
 from __future__ import annotations
 
-import http.server
 import json
-import queue
-import threading
 import time
 
 import pytest
@@ -35,49 +32,20 @@ def test_signature_verifies_and_rejects():
     assert not verify_webhook(SECRET, ts, body, "00" * 32, now=1700000000.0)
 
 
-class _Receiver(http.server.BaseHTTPRequestHandler):
-    received: queue.Queue = queue.Queue()
-    fail_first = threading.Event()
-
-    def do_POST(self) -> None:  # noqa: N802 - http.server's name
-        body = self.rfile.read(int(self.headers["Content-Length"]))
-        if self.fail_first.is_set():  # the first attempt fails: the sender must retry
-            self.fail_first.clear()
-            self.send_response(503)
-            self.end_headers()
-            return
-        self.received.put((dict(self.headers), body))
-        self.send_response(204)
-        self.end_headers()
-
-    def log_message(self, *_args: object) -> None:
-        pass
-
-
-@pytest.fixture
-def receiver():
-    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), _Receiver)
-    thread = threading.Thread(target=server.serve_forever, daemon=True)
-    thread.start()
-    yield f"http://127.0.0.1:{server.server_address[1]}/hooks/safeguard"
-    server.shutdown()
-    server.server_close()
-
-
-def test_escalation_webhook_reaches_a_real_receiver(tmp_path, receiver):
-    _Receiver.fail_first.set()
-    sender = WebhookSender(receiver, SECRET, backoff=0.05)
+def test_escalation_webhook_reaches_a_real_receiver(tmp_path, webhook_receiver):
+    url, receiver = webhook_receiver
+    receiver.fail_first.set()
+    sender = WebhookSender(url, SECRET, backoff=0.05)
     store = AlertStore(tmp_path / "hook.db")
     svc = AlertService(store, Keys(), escalate_after=60.0, realtime=False, webhook=sender)
     try:
         inc = svc.ingest(Alert(alert_id="g1_0-1", robot_id="g1_0", stamp=10.0, hazard="fire", severity=0.7,
                                position=(1.0, 2.0, 0.0)), 10.0)
         assert svc.escalate(80.0) == [inc]  # queues the POST; the sender's thread delivers it
-        headers, body = _Receiver.received.get(timeout=15)
+        headers, body = receiver.received.get(timeout=15)
     finally:
         svc.close()
         store.close()
-    headers = {k.lower(): v for k, v in headers.items()}
     assert verify_webhook(SECRET, headers["x-safeguard-timestamp"], body, headers["x-safeguard-signature"],
                           now=time.time())
     event = json.loads(body)
