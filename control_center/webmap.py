@@ -28,7 +28,6 @@ import numpy as np
 import viser
 
 from control_center.alerts import AckResult, AlertsView, AlertView
-from control_center.store import IncidentRow
 from control_center.floorplan import (
     CheckpointMarker,
     Rgb,
@@ -37,6 +36,7 @@ from control_center.floorplan import (
     yaw_to_wxyz,
 )
 from control_center.snapshot import FleetSnapshot, RobotView
+from control_center.store import IncidentRow
 from shared.facility import Facility
 
 log = logging.getLogger(__name__)
