@@ -1,4 +1,5 @@
-"""The control center's durable record: incidents, alerts, receipts, acknowledgements, audit log.
+"""The control center's durable record: incidents, alerts, receipts, acknowledgements,
+notifications, the actions taken for incidents, and an audit log.
 
 One SQLite file (`--db PATH`, default `./safeguard.db`) in WAL mode. Every write is its own
 transaction, committed before the method returns, so whatever the control center has told
