@@ -65,6 +65,8 @@ class Dispatcher:
         self.drops = DropCounter()
         self._needs: dict[str, int] = {}
         """incident id -> backups it calls for, while its call stands."""
+        self._fields: dict[str, tuple[tuple[float, float], np.ndarray, np.ndarray]] = {}
+        """incident id -> (hazard position, its Dijkstra field): kept while no robot is free."""
         self._done: Inbox[TraceStep] = Inbox(lockstep=lockstep)
         self._subscriber: zenoh.Subscriber | None = None
 
@@ -95,6 +97,7 @@ class Dispatcher:
                 for r in book.owned_by(owner):
                     book.release(r, now, reason)
                 del self._needs[incident_id]
+                self._fields.pop(incident_id, None)
                 continue
             missing = self._needs[incident_id] - len(book.owned_by(owner))
             if missing > 0:
@@ -109,14 +112,19 @@ class Dispatcher:
             return "response done"
         if any(now >= book.task(r).until for r in held):  # type: ignore[union-attr]
             return "hold time over"
+        if not held and now - inc.last_alert >= self.hold:  # nobody was free for it, and no news since
+            return "call expired"
         return ""
 
     def _dispatch(self, incident_id: str, owner: str, missing: int, now: float,
                   robots: Mapping[str, RobotState], book: GoalBook) -> None:
         inc = self.store.incident(incident_id)
         assert inc is not None  # _ended checked it
-        hazard = inc.position[:2]
-        dist, pred = self.geodesic.field(hazard)
+        hazard = (float(inc.position[0]), float(inc.position[1]))
+        cached = self._fields.get(incident_id)
+        if cached is None or cached[0] != hazard:
+            cached = self._fields[incident_id] = (hazard, *self.geodesic.field(hazard))
+        _, dist, pred = cached
         alerters, costs = set(self.store.robots(incident_id)), []
         for r, s in sorted(robots.items()):
             if r in alerters or not book.available(r, owner) or r in book.owned_by(owner):
@@ -129,8 +137,7 @@ class Dispatcher:
         for cost, r, cell in sorted(costs)[:missing]:
             goal = self.geodesic.centre_of(self._standoff_cell(cell, dist, pred))
             log.info("incident %s: %s dispatched, %.1f m to walk", incident_id, r, cost)
-            book.hold(r, owner, GoalRequest("dispatch", goal, (float(hazard[0]), float(hazard[1])), incident_id,
-                                            now + self.hold), now)
+            book.hold(r, owner, GoalRequest("dispatch", goal, hazard, incident_id, now + self.hold), now)
 
     def _standoff_cell(self, cell: int, dist: np.ndarray, pred: np.ndarray) -> int:
         # Predecessors from the hazard's Dijkstra lead back towards the hazard: follow them

@@ -71,6 +71,15 @@ def test_hold_time_ends_a_dispatch_and_busy_robots_are_not_sent(tmp_path):
         assert book.held == {}
         assert [(a.action, a.detail.get("reason")) for a in store.actions(incident)] == [
             ("dispatch", None), ("release", "hold time over")]
+        # A call nobody is free for stands (answered once someone is) and lapses without news.
+        later = _fire("g1_9-2", 3, 200.0)
+        dispatcher.step(200.0, [(later, alerts.ingest(later, 200.0))], {"g1_9": robots["g1_9"]}, book)
+        assert book.held == {} and dispatcher._needs
+        dispatcher.step(229.0, [], {"g1_9": robots["g1_9"], "g1_0": robots["g1_0"]}, book)
+        assert list(book.held) == ["g1_0"]
+        book.release("g1_0", 229.5, "test")
+        dispatcher.step(230.0, [], {"g1_9": robots["g1_9"]}, book)
+        assert dispatcher._needs == {}
 
 
 def _covers_all(*robots) -> bool:
