@@ -1,5 +1,6 @@
 """The alert panel in two real headless Chromium contexts: an alert appears in both, one operator
-acknowledges it, the other browser sees who did, the ack is in SQLite and on the wire.
+acknowledges it, the other browser sees who did, the ack is in SQLite and on the wire; a
+notification then shows in both browsers' incident timeline.
 
 Needs Python playwright and a system Chromium at /usr/bin/chromium; skipped otherwise. It
 never downloads browsers.
@@ -16,7 +17,7 @@ import pytest
 
 from control_center.store import AlertStore
 from shared.keys import Keys
-from shared.messages import Alert, AlertAck, AlertReceipt
+from shared.messages import Alert, AlertAck, AlertReceipt, Notification
 from shared.transport import DropCounter, put, typed_handler
 
 pytestmark = pytest.mark.slow
@@ -89,6 +90,14 @@ def test_two_browsers_see_one_acknowledgement(start_center, connect, free_port, 
                     page.wait_for_function(
                         "() => document.body.innerText.includes('acknowledged by Ada Lovelace')", timeout=15_000)
                     sync_api.expect(page.get_by_role("button", name="Acknowledge")).to_be_disabled(timeout=15_000)
+                # A robot's call for people shows in the incident timeline of every browser.
+                put(session, keys.notify("security"), Notification(
+                    robot_id="g1_2", channel="security", alert_id="g1_2-1", stamp=time.time(),
+                    text="fire at the paint line, crew needed"))
+                for page in pages:
+                    page.wait_for_function(
+                        "() => document.body.innerText.includes('g1_2 notified security: fire at the paint line')",
+                        timeout=15_000)
                 one.screenshot(path=str(tmp_path / "alerts.png"))
             finally:
                 browser.close()
