@@ -16,9 +16,10 @@ import time
 import pytest
 
 from control_center.perimeter import PerimeterPlanner
+from shared.clock import TickBarrier
 from shared.facility import load_facility
 from shared.keys import Keys
-from shared.messages import Alert, IntruderSighting
+from shared.messages import Alert, ClockTick, IntruderSighting
 from shared.transport import put
 from tests.support.patrol import split_covers_all
 
@@ -109,3 +110,36 @@ def test_perimeter_cuts_the_exits_follows_the_intruder_and_releases(
     wait_until(lambda: guard.holding is None and second.holding is None and _covers_all(tracker, guard, second),
                timeout=20, what="the guards released to a three-robot patrol")
     assert center.stop() == 0
+
+
+def _sync_run(start_center, connect, make_robot, free_port, tmp_path, run: int) -> list[tuple]:
+    """One --sync run with the test as the simulator: the guard's goals as (task id, goal, stamp)."""
+    port = free_port()
+    center = start_center("--headless", "--sync", "--seed", "7", "--mode", "peer", "--listen",
+                          f"tcp/127.0.0.1:{port}", "--db", str(tmp_path / f"sync{run}.db"))
+    session, keys = connect(port), Keys()
+    barrier = TickBarrier(session, keys)
+    assert barrier.wait_participants(1, timeout=15)
+    tracker, guard = make_robot(session, keys, "g1_0", (47.0, 30.0)), make_robot(session, keys, "g1_1", (30.0, 20.0))
+    for tick in range(60):
+        stamp = 10.0 + 0.2 * tick
+        # South-west for 4 s, then west: the one guard must switch doors at the same tick every run.
+        x, y = (58.0 - 0.6 * (stamp - 10), 38.0 - 0.6 * (stamp - 10)) if stamp < 14 else (
+            55.6 - 1.2 * (stamp - 14), 35.6 + 0.2 * (stamp - 14))
+        for r in (tracker, guard):
+            r.publish_state(stamp)
+        put(session, keys.intruder("g1_0"), IntruderSighting(robot_id="g1_0", alert_id="g1_0-1", zone=ZONE.id,
+                                                            stamp=stamp, position=(x, y)))
+        put(session, keys.clock, ClockTick(tick=tick, stamp=stamp, sync=True))
+        assert barrier.wait_done(tick, timeout=10) == set(), f"control center missed tick {tick}"
+    time.sleep(0.3)  # the last goals arrive
+    barrier.close()
+    assert center.stop() == 0
+    assert not tracker.goals
+    return list(dict.fromkeys((g.task_id, g.goal, g.stamp) for g in guard.goals))
+
+
+def test_sync_perimeter_repeats_from_the_seed(start_center, connect, make_robot, free_port, tmp_path):
+    runs = [_sync_run(start_center, connect, make_robot, free_port, tmp_path, k) for k in range(2)]
+    assert runs[0] == runs[1]
+    assert [goal for _, goal, _ in runs[0]] == [SOUTH, WEST]
