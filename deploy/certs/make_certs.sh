@@ -8,22 +8,26 @@
 #                   localhost and 127.0.0.1 are always added, for the control center on the
 #                   server itself
 #   -d DAYS         validity of the leaf certificates (default 825); the CA gets 10 years
-#   -f              re-issue router.pem and control_center.pem even if they exist
+#   -f              re-issue router.pem, control_center.pem and plant.pem even if they exist
 #
 # Writes ca.pem + ca.key (the site CA: keep ca.key OFF the robots and the server, offline if
 # you can), router.pem/.key (serverAuth + clientAuth, subjectAltName = the server names),
-# control_center.pem/.key and ROBOT_ID.pem/.key for each robot (clientAuth, CN and
-# subjectAltName DNS = the id, so zenoh's access control can match `cert_common_names`).
+# control_center.pem/.key, plant.pem/.key (the plant's side: the BMS gateway and, in
+# simulation, fleet.sim) and ROBOT_ID.pem/.key for each robot (clientAuth, CN and
+# subjectAltName DNS = the id, so zenoh's access control can match `cert_common_names`;
+# deploy/make_site.py writes those rules). Operators' tools get a certificate the same way
+# as robots, under their own name.
 # Keys are ECDSA P-256 in PKCS#8, which rustls (zenoh's TLS) reads. An existing ca.pem/ca.key
-# in DIR is reused, and so are router.pem and control_center.pem unless -f is given, so robots
-# can be added later (`make_certs.sh -o DIR g1_7`) without re-issuing anyone else's certificate.
+# in DIR is reused, and so are router.pem, control_center.pem and plant.pem unless -f is
+# given, so robots can be added later (`make_certs.sh -o DIR g1_7`) without re-issuing anyone
+# else's certificate.
 set -euo pipefail
 
 out=./certs
 days=825
 names=()
 force=0
-usage() { sed -n '2,13p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-2}"; }
+usage() { sed -n '2,12p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-2}"; }
 while getopts "o:n:d:fh" opt; do
   case "$opt" in
     o) out=$OPTARG ;;
@@ -39,7 +43,7 @@ command -v openssl >/dev/null || { echo "make_certs.sh: openssl not found" >&2; 
 for id in "$@"; do
   # Robot ids become key-expression chunks and file names: same rule as shared.messages.ID_PATTERN.
   [[ $id =~ ^[A-Za-z0-9_-]{1,48}$ ]] || { echo "make_certs.sh: bad robot id '$id'" >&2; exit 2; }
-  [[ $id == router || $id == control_center || $id == ca ]] && { echo "make_certs.sh: '$id' is reserved" >&2; exit 2; }
+  [[ $id == router || $id == control_center || $id == plant || $id == ca ]] && { echo "make_certs.sh: '$id' is reserved" >&2; exit 2; }
 done
 
 umask 027
@@ -94,9 +98,11 @@ if [[ $force == 1 || ! -f router.pem ]]; then
 elif [[ ${#names[@]} -gt 0 ]]; then
   echo "make_certs.sh: router.pem exists, -n ignored; add -f to re-issue it" >&2
 fi
-if [[ $force == 1 || ! -f control_center.pem ]]; then
-  issue control_center "clientAuth" "DNS:control_center"
-fi
+for fixed in control_center plant; do
+  if [[ $force == 1 || ! -f $fixed.pem ]]; then
+    issue "$fixed" "clientAuth" "DNS:$fixed"
+  fi
+done
 for id in "$@"; do
   issue "$id" "clientAuth" "DNS:$id"
 done

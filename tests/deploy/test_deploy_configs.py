@@ -26,7 +26,8 @@ ROUTER_JSON5 = DEPLOY / "zenoh" / "router.json5"
 CLIENT_JSON5 = DEPLOY / "zenoh" / "client.json5"
 MAKE_CERTS = DEPLOY / "certs" / "make_certs.sh"
 TLS = "transport/link/tls/"
-KEY = "safeguard/test/deploy/hello"
+KEY = "safeguard/default/robot/g1_0/hello"
+"""A key the access control lets robot g1_0 publish on."""
 
 needs_openssl = pytest.mark.skipif(shutil.which("openssl") is None, reason="openssl not installed")
 
@@ -159,6 +160,7 @@ def test_client_without_a_certificate_cannot_exchange(tls_router: tuple[Path, in
     port2 = free_port()
     lax = router_config(certs, port2)
     set_json(lax, TLS + "enable_mtls", False)
+    set_json(lax, "access_control/enabled", False)  # it would refuse a client with no name
     with open_router(lax) as got2:
         assert exchange(client_config(certs / "ca.pem", port2, None), got2, 10.0) == b"hello from g1_0"
 
