@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import os
 import signal
 import threading
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,15 +23,23 @@ import zenoh
 
 from robot_agent.action.actuation import BmsClient
 from robot_agent.action.alerts import AlertSender, default_state_dir
+from robot_agent.action.legs import Intent, Legs
 from robot_agent.action.locomotion import make_locomotion
+from robot_agent.adapters import LegsMobility, NoBms, ZenohComms
+from robot_agent.decision.context import Percepts, ToolContext
+from robot_agent.decision.fire_zones import FireZones
 from robot_agent.decision.hazard_watch import HazardAlert, HazardWatch
+from robot_agent.decision.orchestra import default_orchestra
 from robot_agent.decision.patrol import Patrol
+from robot_agent.decision.react import Budget
+from robot_agent.decision.reasoners import REASONERS, make_reasoner
+from robot_agent.decision.reasoners.llm import LlmConfig
 from robot_agent.decision.thermal_watch import ThermalWatch
 from robot_agent.memory.baselines import BaselineStore
 from robot_agent.memory.personnel import PersonnelDatabase
 from robot_agent.perception.depth import DepthDecodeError, obstacle_points
 from robot_agent.perception.fire_smoke import FireSmokeDetector
-from robot_agent.perception.pipeline import FrameError, Perception
+from robot_agent.perception.pipeline import FrameError, Perception, Sighting
 from robot_agent.perception.reid import ReidEncoder
 from robot_agent.perception.thermal import ThermalFrameError
 from robot_agent.perception.yolo_onnx import YoloOnnxDetector
@@ -37,13 +47,15 @@ from robot_agent.planning.mppi import MPPI, MPPIConfig
 from robot_agent.planning.navigator import Navigator
 from robot_agent.planning.obstacle_layer import ObstacleLayer
 from robot_agent.planning.occupancy import OccupancyGrid
+from robot_agent.planning.zone_cells import ZoneCells
+from robot_agent.responder import Responder
 from shared.clock import Clock, RealtimeClock, SyncClock
-from shared.facility import Facility, FacilityError, load_facility
+from shared.facility import Checkpoint, Facility, FacilityError, load_facility
 from shared.g1 import G1_BODY_RADIUS, G1_MAX_LATERAL_SPEED, G1_MAX_YAW_RATE, G1_PATROL_SPEED
 from shared.keys import Keys
 from shared.messages import (
-    MAX_PATH_POINTS, MAX_RECENT_VISITS, CheckpointVisit, ClockTick, Odometry, PatrolTask, Pose2D, RgbdFrame,
-    RobotState, ThermalFrame, check_id,
+    MAX_PATH_POINTS, MAX_RECENT_VISITS, Alert, CheckpointVisit, ClockTick, Odometry, PatrolTask, Pose2D, RgbdFrame,
+    RobotState, ThermalFrame, TraceStep, check_id,
 )
 from shared.codec import encode
 from shared.signing import KeyFileError, key_of
@@ -60,10 +72,15 @@ THERMAL_MAX_AGE_S = 0.5
 """A thermal frame older than this at a checkpoint was taken elsewhere."""
 LISTENER_WAIT_S = 10.0
 """Sync mode: how long to wait for the control center's subscription before joining the ticks."""
-
-
-REASONERS = ("planner", "rule", "llm")
-"""The decision layer's reasoners: the offline planner, the paper's rule baseline, a language model."""
+AT_CHECKPOINT_M = 1.0
+"""The robot still stands at the checkpoint it reached while within its radius plus this (a pipe
+response holds it there: the thermal baselines are the checkpoint's)."""
+EXIT_MARGIN_M = 1.0
+"""A robot leaving a closed zone walks to a point at least this far outside it."""
+LLM_ENV = {"url": "SAFEGUARD_LLM_URL", "model": "SAFEGUARD_LLM_MODEL"}
+"""Environment defaults of --llm-url and --llm-model (simulate_fleet.py's agents inherit them)."""
+KEEP_OUT = "keep_out"
+"""The legs' owner while the robot walks out of a closed zone."""
 
 
 @dataclass(frozen=True)
@@ -91,6 +108,10 @@ class AgentConfig:
         reasoner: the decision layer's reasoner, one of REASONERS.
         bms_keys: a key file holding this robot's BMS key (shared/signing.py); None: no
             BmsClient, the robot cannot act on the plant.
+        llm_url: the llm reasoner's OpenAI-compatible endpoint (reasoners/llm.py LlmConfig.url).
+        llm_model: the model name the endpoint serves.
+        llm_api_key_env: the environment variable holding the endpoint's API key ("" for none).
+        llm_timeout_s: per connect and per read; the agent's loop may block this long per decision.
     """
 
     robot_id: str
@@ -110,19 +131,31 @@ class AgentConfig:
     yolo_onnx: str | None = None
     reasoner: str = "planner"
     bms_keys: str | None = None
+    llm_url: str | None = None
+    llm_model: str | None = None
+    llm_api_key_env: str = ""
+    llm_timeout_s: float = 10.0
 
     @property
     def period(self) -> float:
         return 1.0 / self.control_rate
 
+    def llm(self) -> LlmConfig | None:
+        """The llm reasoner's settings (ValueError where they do not hold), None without a URL and model."""
+        if self.llm_url is None or self.llm_model is None:
+            return None
+        key = os.environ.get(self.llm_api_key_env) if self.llm_api_key_env else None
+        return LlmConfig(url=self.llm_url, model=self.llm_model, api_key=key or None, timeout_s=self.llm_timeout_s,
+                         seed=self.seed)
+
 
 class _Inbox:
     """The latest sensor data and tasks, filled by Zenoh callbacks, drained by the loop.
 
-    In lockstep (sync) mode a task stamped at the current tick or later waits for the next
-    tick: the control center works on tick n while we do, so whether its tick-n task has
-    arrived yet is a race, and holding it makes the run a function of the seed. (Sensor
-    data needs no such rule: the simulator publishes it before the tick itself.)
+    In lockstep (sync) mode a task (or another robot's state) stamped at the current tick or
+    later waits for the next tick: the control center works on tick n while we do, so whether
+    its tick-n task has arrived yet is a race, and holding it makes the run a function of the
+    seed. (Sensor data needs no such rule: the simulator publishes it before the tick itself.)
     """
 
     def __init__(self, lockstep: bool) -> None:
@@ -132,6 +165,7 @@ class _Inbox:
         self.frame: RgbdFrame | None = None
         self.thermal: ThermalFrame | None = None
         self._tasks: list[PatrolTask] = []
+        self._states: dict[str, deque[RobotState]] = {}
 
     def put(self, attr: str, value: object) -> None:
         with self._lock:
@@ -152,6 +186,17 @@ class _Inbox:
         with self._lock:
             self._tasks.append(task)
 
+    def put_state(self, state: RobotState) -> None:
+        with self._lock:
+            self._states.setdefault(state.robot_id, deque(maxlen=4)).append(state)  # 10 Hz: the last 0.4 s
+
+    def fleet(self, now: float, me: str) -> dict[str, tuple[float, float]]:
+        """The other robots' latest positions, from states due at `now` (as tasks)."""
+        with self._lock:
+            due = {rid: [s for s in states if not (self._lockstep and s.stamp >= now)]
+                   for rid, states in self._states.items() if rid != me}
+        return {rid: (states[-1].pose.x, states[-1].pose.y) for rid, states in sorted(due.items()) if states}
+
     def take(self, now: float) -> tuple[Odometry | None, RgbdFrame | None, PatrolTask | None]:
         """The latest odometry, a frame not taken before, and the newest task due at `now`."""
         with self._lock:
@@ -162,13 +207,14 @@ class _Inbox:
 
 
 class Agent:
-    """One robot's stack: perception of depth, patrol decisions, planning, locomotion."""
+    """One robot's stack: perception, hazard alerts and responses, patrol, planning, locomotion."""
 
     def __init__(self, config: AgentConfig, facility: Facility, session: zenoh.Session) -> None:
         self.config = config
         self.facility = facility
         self.keys = keys = Keys(config.site)
         self._session = session
+        rid = config.robot_id
         static = OccupancyGrid.from_polygons(*facility.bounds, facility.obstacle_footprints(),
                                              config.grid_resolution)
         self.layer = ObstacleLayer(static, G1_BODY_RADIUS + config.inflation_margin)
@@ -176,30 +222,46 @@ class Agent:
                                vy_max=min(0.4, G1_MAX_LATERAL_SPEED), wz_max=min(1.0, G1_MAX_YAW_RATE),
                                robot_radius=G1_BODY_RADIUS))
         self.navigator = Navigator(self.layer, mppi)
+        self.legs = Legs(self.navigator)
+        self.zone_cells = ZoneCells(static)
         self.patrol = Patrol(facility)
-        self.locomotion = make_locomotion(config.locomotion, session, keys, config.robot_id)
-        self.alerts = AlertSender(session, keys, config.robot_id, state_dir=config.state_dir)
-        self.perception, self.watch, self._personnel = None, None, None
+        self.locomotion = make_locomotion(config.locomotion, session, keys, rid)
+        self.alerts = AlertSender(session, keys, rid, state_dir=config.state_dir)
+        self.watch = HazardWatch(facility, rid, utc_offset_h=config.utc_offset_h)
+        self.perception, self._personnel = None, None
         if config.perception:
             encoder = ReidEncoder()
             if config.personnel_db is not None:
                 self._personnel = PersonnelDatabase(config.personnel_db, encoder)
             detector = YoloOnnxDetector(config.yolo_onnx) if config.yolo_onnx else FireSmokeDetector()
             self.perception = Perception(detector, encoder, self._personnel)
-            self.watch = HazardWatch(facility, config.robot_id, utc_offset_h=config.utc_offset_h)
-        state_dir = Path(config.state_dir) if config.state_dir else default_state_dir(config.robot_id)
+        state_dir = Path(config.state_dir) if config.state_dir else default_state_dir(rid)
         self.thermal_watch = ThermalWatch(facility, BaselineStore(state_dir / "baselines"))
         self.now = 0.0
-        """Fleet time of the tick being handled: the stamp of BMS requests."""
-        self.bms = (BmsClient(session, keys, config.robot_id, key_of(config.bms_keys, config.robot_id),
-                              lambda: self.now, state_dir=state_dir, lockstep=config.sync)
+        """Fleet time of the tick being handled: the stamp of BMS requests, speech, notifications."""
+        self.bms = (BmsClient(session, keys, rid, key_of(config.bms_keys, rid), lambda: self.now,
+                              state_dir=state_dir, lockstep=config.sync)
                     if config.bms_keys else None)
+        self.fire_zones = FireZones(facility, rid, lockstep=config.sync)
+        context = ToolContext(robot_id=rid, facility=facility, percepts=Percepts(),
+                              mobility=LegsMobility(self.legs, lambda: self.responder.percepts.pose),
+                              bms=self.bms or NoBms(lambda: self.now),
+                              comms=ZenohComms(session, keys, rid, self.alerts, lambda: self.now, list),
+                              thermal_watch=self.thermal_watch, personnel=self._personnel)
+        reasoner = make_reasoner(config.reasoner, llm=config.llm())
+        # A language model may block for its timeout on every call: one call per tick keeps that bounded.
+        budget = Budget(calls_per_tick=1) if config.reasoner == "llm" else Budget()
+        self.responder = Responder(rid, context, reasoner, default_orchestra(), self.legs, session, keys,
+                                   self.alerts, lambda: self.now, self.fire_zones, budget)
         self.visits: list[CheckpointVisit] = []
+        self._at: Checkpoint | None = None
+        """The checkpoint reached last."""
+        self._exit: Intent | None = None
+        """The walk out of a closed zone, while the robot stands in one."""
         self.drops = DropCounter()
         self._inbox = inbox = _Inbox(lockstep=config.sync)
         self._last_frame_stamp = -1.0
         self._state_every = max(1, round(config.control_rate / config.state_rate))
-        rid = config.robot_id
         self._subs = [
             session.declare_subscriber(keys.sensor(rid, "odom"), typed_handler(
                 Odometry, lambda _k, m: inbox.put("odom", m), self.drops)),
@@ -209,6 +271,14 @@ class Agent:
                 ThermalFrame, lambda _k, m: inbox.put("thermal", m), self.drops)),
             session.declare_subscriber(keys.task(rid), typed_handler(
                 PatrolTask, lambda _k, m: inbox.put_task(m), self.drops)),
+            session.declare_subscriber(keys.state("*"), typed_handler(
+                RobotState, lambda k, m: inbox.put_state(m) if keys.robot_of(k) == m.robot_id else None, self.drops)),
+            # The fleet's fire alerts and ends of responses: which zones another robot may flood.
+            session.declare_subscriber(keys.alert("*"), typed_handler(
+                Alert, lambda _k, m: self.fire_zones.hear(m), self.drops)),
+            session.declare_subscriber(keys.trace("*"), typed_handler(
+                TraceStep, lambda k, m: self.fire_zones.hear(m) if keys.robot_of(k) == m.robot_id else None,
+                self.drops)),
         ]
         self._state_pub = session.declare_publisher(keys.state(rid))
         self._token = session.liveliness().declare_token(keys.alive(rid))
@@ -228,35 +298,44 @@ class Agent:
             unknown = self.patrol.assign(task, now)
             if unknown:
                 log.warning("task %s names unknown checkpoints %s; skipping them", task.task_id, unknown)
-            self.navigator.clear_goal()
+            self.legs.release()
         if odom is None:
             self.locomotion.command(0.0, 0.0, 0.0, now)  # no pose yet: nothing to plan from
             return
         pose = (odom.pose.x, odom.pose.y, odom.pose.yaw)
+        velocity = (odom.twist.vx, odom.twist.vy, odom.twist.wz)
+        self.fire_zones.take_in(now)
+        looked = None
         if frame is not None and frame.stamp > self._last_frame_stamp:
             self._last_frame_stamp = frame.stamp
-            self._sense(frame, now, pose)
-        self._patrol(pose, (odom.twist.vx, odom.twist.vy, odom.twist.wz), now)
+            looked = self._sense(frame, now, pose)
+        self.responder.refresh(now, self.watch.hour(now), pose, self._checkpoint_at(pose), self._inbox.thermal,
+                               self._inbox.fleet(now, self.config.robot_id), self.watch, looked)
+        self.responder.step(now)
+        self.locomotion.command(*self._drive(pose, velocity, now), now)
         if tick.tick % self._state_every == 0:
             self._publish_state(odom, now)
 
-    def _sense(self, frame: RgbdFrame, now: float, pose: tuple[float, float, float]) -> None:
+    def _sense(self, frame: RgbdFrame, now: float,
+               pose: tuple[float, float, float]) -> tuple[float, list[Sighting]] | None:
+        """Obstacles and hazards in one RGB-D frame; (its stamp, its sightings) when perception ran."""
         try:
             points = obstacle_points(frame)
         except DepthDecodeError as exc:
             self.drops.drop(self.keys.sensor(self.config.robot_id, "rgbd"), exc)
-            return
+            return None
         changed = self.layer.update(points, now, exclude_xy=pose[:2])
         self.navigator.map_changed(changed)
-        if self.perception is None or self.watch is None:
-            return
+        if self.perception is None:
+            return None
         try:
             sightings = self.perception.rgbd(frame)
         except FrameError as exc:
             self.drops.drop(self.keys.sensor(self.config.robot_id, "rgbd"), exc)
-            return
+            return None
         for a in self.watch.observe(now, sightings):
             self._alert(a, now, rgb_jpeg=frame.rgb_jpeg)
+        return frame.stamp, sightings
 
     def _inspect_pipes(self, checkpoint_id: str, now: float) -> None:
         """At a checkpoint: the latest thermal frame against the view's baseline."""
@@ -272,47 +351,94 @@ class Agent:
             self._alert(a, now)
 
     def _alert(self, a: HazardAlert, now: float, rgb_jpeg: bytes = b"") -> None:
-        self.alerts.raise_alert(a.hazard, a.position, stamp=now, severity=a.severity, stage=a.stage,
-                                summary=a.summary, rgb_jpeg=rgb_jpeg, trace=[f"{a.track_id} confirmed", a.summary])
+        """Alert first (hybrid safety: nothing waits for the reasoning), then respond."""
+        alert_id = self.alerts.raise_alert(a.hazard, a.position, stamp=now, severity=a.severity, stage=a.stage,
+                                           summary=a.summary, rgb_jpeg=rgb_jpeg,
+                                           trace=[f"{a.track_id} confirmed", a.summary])
+        self.responder.open_for(a, alert_id, now)
+
+    def _checkpoint_at(self, pose: tuple[float, float, float]) -> str | None:
+        at = self._at
+        if at is None or math.dist(pose[:2], at.position) > at.radius + AT_CHECKPOINT_M:
+            return None
+        return at.id
+
+    def _drive(self, pose: tuple[float, float, float], velocity: tuple[float, float, float],
+               now: float) -> tuple[float, float, float]:
+        """This tick's command: out of a closed zone first, then the leading response, else the patrol."""
+        exit_walk = self._keep_out(pose)
+        driver = self.responder.driver()
+        if exit_walk is not None or driver is not None:
+            self.patrol.goal_since = now  # the patrol's clock for the next checkpoint waits too
+        if exit_walk is not None:
+            return self.legs.drive(KEEP_OUT, exit_walk, pose, velocity)
+        if driver is not None:
+            return self.legs.drive(driver, driver.intent, pose, velocity)
+        return self._patrol(pose, velocity, now)
+
+    def _keep_out(self, pose: tuple[float, float, float]) -> Intent | None:
+        """Keep out of zones another robot may flood: the walk out while inside one, else None
+        (with the zones kept off the planners' map)."""
+        closed = self.fire_zones.closed()
+        inside = any(z.contains(*pose[:2]) for z in closed)
+        blocked = None if inside or not closed else self.zone_cells.cells(closed)
+        self.navigator.map_changed(self.layer.keep_out(blocked))
+        if not inside:
+            self._exit = None
+            return None
+        if self._exit is None or self._exit.blocked:
+            routes = self.legs.routes
+            routes.update(self.layer.inflated, pose[:2])
+            out = routes.nearest(~self.layer.inflated & self.zone_cells.outside(closed, EXIT_MARGIN_M))
+            self._exit = Intent(goal=out[0]) if out is not None else Intent.hold()
+            log.info("zone %s is closed for another robot's fire response: %s",
+                     ", ".join(z.id for z in closed), f"leaving it for ({out[0][0]:.1f}, {out[0][1]:.1f})"
+                     if out is not None else "no way out, holding")
+        return self._exit
 
     def _patrol(self, pose: tuple[float, float, float], velocity: tuple[float, float, float],
-                now: float) -> None:
+                now: float) -> tuple[float, float, float]:
         patrol = self.patrol
         if patrol.goal is None:
-            self.locomotion.command(0.0, 0.0, 0.0, now)
-            return
+            return 0.0, 0.0, 0.0
         if patrol.reached(pose[0], pose[1]):
             visit = CheckpointVisit(robot_id=self.config.robot_id, checkpoint_id=patrol.goal.id, stamp=now)
             self.visits = [*self.visits[-(MAX_RECENT_VISITS - 1):], visit]
             put(self._session, self.keys.checkpoint(self.config.robot_id), visit)
+            self._at = patrol.goal
             self._inspect_pipes(patrol.goal.id, now)
             patrol.advance(now)
-            self.navigator.clear_goal()
         elif patrol.overdue(now):
             log.warning("giving up on checkpoint %s for now", patrol.goal.id)
             patrol.advance(now)
-            self.navigator.clear_goal()
-        if self.navigator.goal is None:
-            self.navigator.set_goal(patrol.goal.position, pose[:2])
-        command = self.navigator.step(pose, velocity)
-        self.locomotion.command(*(command or (0.0, 0.0, 0.0)), now)
+        closed = self.fire_zones.closed()
+        for _ in patrol.route:  # checkpoints in a zone closed for a discharge wait for the next round
+            if not any(z.contains(*patrol.goal.position) for z in closed):
+                break
+            patrol.advance(now)
+        else:
+            return 0.0, 0.0, 0.0
+        return self.legs.drive(patrol, Intent(goal=patrol.goal.position), pose, velocity)
 
     def _publish_state(self, odom: Odometry, now: float) -> None:
         path = self.navigator.path_xy
         if len(path) > MAX_PATH_POINTS:
             path = path[np.linspace(0, len(path) - 1, MAX_PATH_POINTS).astype(int)]
         goal = self.patrol.goal
+        responding = self._exit is not None or self.responder.busy
         self._state_pub.put(encode(RobotState(
             robot_id=self.config.robot_id, stamp=now,
             pose=Pose2D(x=odom.pose.x, y=odom.pose.y, yaw=odom.pose.yaw),
-            twist=self.locomotion.last, mode="patrol" if goal else "idle",
+            twist=self.locomotion.last, mode="dispatched" if responding else "patrol" if goal else "idle",
             task_id=self.patrol.task_id, goal_checkpoint=goal.id if goal else "",
             path=[(round(float(x), 2), round(float(y), 2)) for x, y in path],
             visited=self.visits,
+            battery=odom.battery,
         )))
 
     def close(self) -> None:
         self.locomotion.command(0.0, 0.0, 0.0, 0.0)
+        self.responder.close()
         self.alerts.close()
         if self.bms is not None:
             self.bms.close()
@@ -352,6 +478,15 @@ def parse_args(argv: list[str] | None = None) -> tuple[AgentConfig, argparse.Nam
     p.add_argument("--reasoner", choices=REASONERS, default="planner", help="the decision layer's reasoner")
     p.add_argument("--bms-keys", default=None, metavar="PATH",
                    help="key file with this robot's BMS key (without it the robot cannot act on the plant)")
+    llm = p.add_argument_group("the llm reasoner (an OpenAI-compatible chat endpoint with tool calls)")
+    llm.add_argument("--llm-url", default=os.environ.get(LLM_ENV["url"]), metavar="URL",
+                     help=f"e.g. http://127.0.0.1:11434/v1 for Ollama (default ${LLM_ENV['url']})")
+    llm.add_argument("--llm-model", default=os.environ.get(LLM_ENV["model"]), metavar="NAME",
+                     help=f"the model the endpoint serves, e.g. qwen2.5:7b-instruct (default ${LLM_ENV['model']})")
+    llm.add_argument("--llm-api-key-env", default="", metavar="VAR",
+                     help="environment variable holding the endpoint's API key (sent as a Bearer token)")
+    llm.add_argument("--llm-timeout", type=float, default=10.0, metavar="S",
+                     help="seconds per connect and per read; the control loop may wait this long per decision")
     add_transport_args(p)
     args = p.parse_args(argv)
     try:
@@ -372,11 +507,22 @@ def parse_args(argv: list[str] | None = None) -> tuple[AgentConfig, argparse.Nam
             key_of(args.bms_keys, args.id)
         except KeyFileError as exc:
             p.error(f"--bms-keys: {exc}")
-    return AgentConfig(robot_id=args.id, facility=args.facility, site=args.site, seed=args.seed,
-                       sync=args.sync, control_rate=args.control_rate, locomotion=args.locomotion,
-                       state_dir=args.state_dir, perception=not args.no_perception,
-                       personnel_db=args.personnel_db, utc_offset_h=args.utc_offset,
-                       yolo_onnx=args.yolo_onnx, reasoner=args.reasoner, bms_keys=args.bms_keys), args
+    if args.llm_api_key_env and not args.llm_api_key_env.isidentifier():
+        p.error(f"--llm-api-key-env {args.llm_api_key_env!r} is not an environment variable name")
+    config = AgentConfig(robot_id=args.id, facility=args.facility, site=args.site, seed=args.seed,
+                         sync=args.sync, control_rate=args.control_rate, locomotion=args.locomotion,
+                         state_dir=args.state_dir, perception=not args.no_perception,
+                         personnel_db=args.personnel_db, utc_offset_h=args.utc_offset,
+                         yolo_onnx=args.yolo_onnx, reasoner=args.reasoner, bms_keys=args.bms_keys,
+                         llm_url=args.llm_url, llm_model=args.llm_model, llm_api_key_env=args.llm_api_key_env,
+                         llm_timeout_s=args.llm_timeout)
+    if args.reasoner == "llm" and (args.llm_url is None or args.llm_model is None):
+        p.error(f"--reasoner llm needs --llm-url and --llm-model (or ${LLM_ENV['url']} and ${LLM_ENV['model']})")
+    try:
+        config.llm()
+    except ValueError as exc:
+        p.error(f"--llm-*: {exc}")
+    return config, args
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -91,6 +91,7 @@ class Percepts:
             (thermal baselines are kept per checkpoint and view).
         camera_hfov: horizontal field of view of the head camera, radians.
         camera_range_m: farthest a fire or person is made out in the image, metres.
+        fleet: the other robots' latest positions, robot id -> (x, y) (from their states).
     """
 
     now: float = 0.0
@@ -105,6 +106,7 @@ class Percepts:
     checkpoint: str | None = None
     camera_hfov: float = math.radians(72.9)
     camera_range_m: float = 12.0
+    fleet: Mapping[str, XY] = field(default_factory=dict)
 
     @property
     def xy(self) -> XY:

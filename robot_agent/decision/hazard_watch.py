@@ -72,10 +72,14 @@ class HazardWatch:
     realert_radius_m: float = 2.5
     realert_s: float = 600.0
     tracker: MultiTracker = field(init=False)
+    fire_stages: dict[str, FireStage] = field(init=False, default_factory=dict)
+    """Fire track id -> its latest four-stage estimate (live tracks only)."""
     _stages: dict[str, FireStageEstimator] = field(init=False, default_factory=dict)
     _alerted: list[_Alerted] = field(init=False, default_factory=list)
     _votes: dict[str, Counter] = field(init=False, default_factory=dict)
     """Person track id -> (person_id or None, role, authorized) -> frames that said so."""
+    _similarity: dict[str, dict[tuple, float]] = field(init=False, default_factory=dict)
+    """Person track id -> identity -> the best similarity a frame voting for it gave."""
 
     def __post_init__(self) -> None:
         self.tracker = MultiTracker(self.robot_id)
@@ -97,6 +101,7 @@ class HazardWatch:
             s_smoke = max((float(s.attributes.get("severity", 0.0)) for s in near), default=0.0)
             stage = self._stages.setdefault(t.track_id, FireStageEstimator()).observe(
                 now, min(float(t.attributes.get("severity", 0.0)), 1.0), min(s_smoke, 1.0))
+            self.fire_stages[t.track_id] = stage
             alerts += self._maybe("fire", t, now, stage.number, _fire_summary(t, stage))
         for t in smoke.values():
             if all(_dist(f.position, t.position) > SMOKE_FIRE_RADIUS_M for f in fires):
@@ -105,7 +110,10 @@ class HazardWatch:
         for t in self.tracker.tracks(include_tentative=True):
             if t.kind == "person" and t.last_seen == now and "similarity" in t.attributes:
                 a = t.attributes
-                self._votes.setdefault(t.track_id, Counter())[(a["person_id"], a["role"], a["authorized"])] += 1
+                who = (a["person_id"], a["role"], a["authorized"])
+                self._votes.setdefault(t.track_id, Counter())[who] += 1
+                best = self._similarity.setdefault(t.track_id, {})
+                best[who] = max(best.get(who, 0.0), float(a["similarity"]))
         for t in tracks:
             votes = self._votes.get(t.track_id)
             if t.kind != "person" or votes is None or sum(votes.values()) < MIN_ID_VOTES:
@@ -116,8 +124,22 @@ class HazardWatch:
                 alerts += self._maybe("intruder", t, now, 0, f"{decision.reason} ({decision.zone})")
         live = {t.track_id for t in self.tracker.tracks(include_tentative=True)}
         self._stages = {k: v for k, v in self._stages.items() if k in live}
+        self.fire_stages = {k: v for k, v in self.fire_stages.items() if k in live}
         self._votes = {k: v for k, v in self._votes.items() if k in live}
+        self._similarity = {k: v for k, v in self._similarity.items() if k in live}
         return alerts
+
+    def identities(self) -> dict[str, tuple[Match, int]]:
+        """Person track id -> (who the track's frames voted they are, their votes), for the tracks
+        with MIN_ID_VOTES votes or more (the ones an access decision rests on); the match's
+        similarity is the best a frame voting for it gave."""
+        out = {}
+        for track_id, votes in self._votes.items():
+            (person_id, role, authorized), n = votes.most_common(1)[0]
+            if sum(votes.values()) >= MIN_ID_VOTES:
+                similarity = self._similarity[track_id][(person_id, role, authorized)]
+                out[track_id] = (Match(person_id, similarity, role, authorized), n)
+        return out
 
     def _maybe(self, hazard: str, track: Track, now: float, stage: int, summary: str) -> list[HazardAlert]:
         self._alerted = [a for a in self._alerted if now - a.t <= self.realert_s]

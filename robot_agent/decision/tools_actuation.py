@@ -81,15 +81,17 @@ def actuation_fire_suppression(ctx: ToolContext, system_id: str,
         action: status, or discharge.
 
     Returns:
-        system_id, zone, agent, online, discharged.
+        system_id, zone, agent, online, discharged, robots_in_zone (other robots inside the zone now, by their latest states: a discharge floods them too).
     """
     system = by_id(ctx.facility.suppression, system_id, "suppression system")
     state = _request(ctx, "suppress", system_id).state if action == "discharge" else _state(ctx)
     s = next((s for s in state.suppression if s.system_id == system_id), None)
     if s is None:
         raise ToolError(f"the BMS does not report suppression system {system_id}")
+    zone = next((z for z in ctx.facility.zones if z.id == system.zone), None)
+    inside = sorted(r for r, xy in ctx.percepts.fleet.items() if zone is not None and zone.contains(*xy))
     return {"system_id": system_id, "zone": system.zone, "agent": system.agent, "online": s.online,
-            "discharged": s.discharged}
+            "discharged": s.discharged, "robots_in_zone": inside}
 
 
 @tool("actuation")

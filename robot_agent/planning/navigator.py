@@ -11,6 +11,7 @@ import numpy.typing as npt
 from robot_agent.planning.dstar_lite import DStarLite
 from robot_agent.planning.mppi import MPPI
 from robot_agent.planning.obstacle_layer import ObstacleLayer
+from robot_agent.planning.route_field import nearest_free_cell
 
 Cell = tuple[int, int]
 Twist = tuple[float, float, float]
@@ -73,22 +74,5 @@ class Navigator:
         return command
 
     def _free_cell(self, xy: tuple[float, float]) -> Cell:
-        """The cell under `xy`, or the nearest cell free in the inflated map.
-
-        The robot may stand inside the inflation band (close to a wall, or beside another
-        robot just sensed); a search from an occupied cell would find no route.
-        """
-        grid = self.layer.static
-        row, col = grid.world_to_cell(*xy)
-        rows, cols = grid.shape
-        row, col = min(max(row, 0), rows - 1), min(max(col, 0), cols - 1)
-        occupied = self.layer.inflated
-        if not occupied[row, col]:
-            return row, col
-        r0, r1, c0, c1 = max(row - 15, 0), min(row + 16, rows), max(col - 15, 0), min(col + 16, cols)
-        free = np.argwhere(~occupied[r0:r1, c0:c1])
-        if len(free) == 0:
-            return row, col
-        d = np.hypot(free[:, 0] + r0 - row, free[:, 1] + c0 - col)
-        r, c = free[int(np.argmin(d))]
-        return int(r + r0), int(c + c0)
+        """The cell under `xy`, or the nearest cell free in the inflated map (route_field.nearest_free_cell)."""
+        return nearest_free_cell(self.layer.inflated, self.layer.static.world_to_cell(*xy))

@@ -36,6 +36,8 @@ class ObstacleLayer:
         self._near_map = static.distance_field() < map_tolerance
         self._last_seen = np.full(static.shape, -np.inf)
         self.sensed = np.zeros(static.shape, dtype=bool)
+        self._dynamic = np.zeros(static.shape, dtype=bool)
+        self._keep_out = np.zeros(static.shape, dtype=bool)
         self.inflated = self._static_inflated.copy()
         self.local = OccupancyGrid(static.data, res, static.origin)
 
@@ -64,9 +66,22 @@ class ObstacleLayer:
         if np.array_equal(sensed, self.sensed):
             return {}
         self.sensed = sensed
-        dynamic = cv2.dilate(sensed.astype(np.uint8), self._disk).astype(bool)
-        inflated = self._static_inflated | dynamic
+        self._dynamic = cv2.dilate(sensed.astype(np.uint8), self._disk).astype(bool)
+        self.local = OccupancyGrid(self.static.data | sensed, res, self.static.origin)
+        return self._combine()
+
+    def keep_out(self, cells: npt.NDArray[np.bool_] | None) -> dict[Cell, bool]:
+        """Cells the global planner must not route through (a zone closed for a suppression
+        discharge), on top of the inflated map, until the next call; None lifts them. Returns
+        the inflated cells that changed."""
+        keep_out = np.zeros(self.static.shape, dtype=bool) if cells is None else np.asarray(cells, dtype=bool)
+        if np.array_equal(keep_out, self._keep_out):
+            return {}
+        self._keep_out = keep_out
+        return self._combine()
+
+    def _combine(self) -> dict[Cell, bool]:
+        inflated = self._static_inflated | self._dynamic | self._keep_out
         changed_rc = np.argwhere(inflated != self.inflated)
         self.inflated = inflated
-        self.local = OccupancyGrid(self.static.data | sensed, res, self.static.origin)
         return {(int(r), int(c)): bool(inflated[r, c]) for r, c in changed_rc}

@@ -8,10 +8,13 @@ stage. Then act on what was found:
 - electrical equipment near: isolate its power before anything else;
 - stage 1-2: update the control center, isolate the power of the equipment at the fire,
   prepare suppression (check a system covering the zone is online), retreat to a safe distance;
-- stage 3-4, a fire still growing after its power was cut, or any fire among chemicals (it
-  can flash over, and from the hazmat standoff depth no longer tracks its stage): emergency
-  services, leave the discharge zone (the system floods all of it), then discharge, then come
-  back within sight; the power is cut first where the agent is water;
+- stage 3-4, a fire still growing after its power was cut, a fire still burning LINGER_S after
+  its power was cut (or after the first look, with no power to cut), or any fire among
+  chemicals (it can flash over, and from the hazmat standoff depth no longer tracks its
+  stage): emergency services, leave the discharge zone (the system floods all of it), wait for
+  other robots still inside it to leave (they keep out of a zone another robot responds to a
+  fire in, robot_agent/decision/fire_zones.py; at most CLEAR_WAIT_S), then discharge, then
+  come back within sight; the power is cut first where the agent is water;
 - the primary action unavailable: another system covering the zone; with none, isolate the
   power anyway and call emergency services; a blocked standoff: another standoff point;
 - then watch every 10 s until two looks in a row find no fire where it was.
@@ -36,6 +39,13 @@ OUT_LOOKS = 2
 """Looks in a row, RECHECK_S apart, that find no fire at its place before it counts as out."""
 STILL_GROWING_S = 20.0
 """A stage-2 fire still growing this long after its power was cut is treated as stage 3."""
+LINGER_S = 60.0
+"""A fire still seen this long after its power was cut (else after the first look) is suppressed:
+an isolated fire decays over minutes, and one that isolation alone does not put out promptly
+gets the suppression it was prepared for."""
+CLEAR_WAIT_S = 60.0
+"""Longest wait for other robots to leave the discharge zone; then the fire cannot wait longer."""
+CLEAR_POLL_S = 2.0
 NO_SPILL = {"hazmat": False, "standoff_m": 5.0, "agents_allowed": None, "sources": []}
 """What to assume when the spill check could not run."""
 WATER_AGENTS = ("sprinkler", "water", "water_mist")
@@ -85,6 +95,18 @@ def still_growing(h: History, now: float) -> bool:
     return bool(cuts) and sev is not None and sev["growing"] and now - max(cuts) >= STILL_GROWING_S
 
 
+def lingering(h: History, inc: Incident, now: float) -> bool:
+    """Still seen at its place LINGER_S after the last cut of its power (or the first look)."""
+    cuts = [s.stamp for s in h.calls(ISOLATE, action="isolate") if s.ok]
+    looks = [s for s in h.calls(LOOK) if s.ok and "point" in s.data]
+    if not looks:
+        return False
+    since = max(cuts) if cuts else looks[0].stamp
+    point = looks[-1].data["point"]
+    seen = point["fire_there"] or (inc.hazard == "smoke" and point["smoke_there"])
+    return seen and now - since >= LINGER_S
+
+
 @dataclass(frozen=True)
 class Fire:
     """What the assessment found, for the response rules to act on."""
@@ -108,7 +130,8 @@ class Fire:
 
     @property
     def severe(self) -> bool:
-        return self.stage >= 3 or self.spill["hazmat"] or still_growing(self.h, self.now)
+        return (self.stage >= 3 or self.spill["hazmat"] or still_growing(self.h, self.now)
+                or lingering(self.h, self.inc, self.now))
 
     @property
     def system(self) -> str | None:
@@ -234,8 +257,27 @@ def retreat_then_discharge(f: Fire) -> Decision | None:
                     outside_zone=zone)
     if not isinstance(move, str):
         return move
-    return Call(f"Stage {f.stage} and I stand clear ({move}): discharge {system}.", SUPPRESS,
-                {"system_id": system, "action": "discharge"})
+    return wait_for_clear_zone(f, system, zone) or Call(
+        f"Stage {f.stage} and I stand clear ({move}): discharge {system}.", SUPPRESS,
+        {"system_id": system, "action": "discharge"})
+
+
+def wait_for_clear_zone(f: Fire, system: str, zone: str) -> Decision | None:
+    """Before the discharge: other robots still inside the zone get up to CLEAR_WAIT_S to leave it."""
+    status = f.h.last(SUPPRESS, fresh=True, system_id=system, action="status")
+    if status is None:
+        return Call(f"Before {system} discharges: is another robot still inside {zone or 'its zone'}?", SUPPRESS,
+                    {"system_id": system, "action": "status"})
+    inside = status.data.get("robots_in_zone", []) if status.ok else []
+    if not inside:
+        return None
+    walks = [s.index for s in f.h.calls(LOCOMOTION, action="go_to")]
+    since = [s.stamp for s in f.h.calls(SUPPRESS, system_id=system, action="status")
+             if s.ok and s.data.get("robots_in_zone") and s.index > (walks[-1] if walks else -1)]
+    if f.now - min(since) >= CLEAR_WAIT_S:
+        return None
+    return Wait(f"{', '.join(inside)} still inside {zone or 'the zone'}: wait for them to leave before {system} "
+                "discharges.", CLEAR_POLL_S)
 
 
 def watch_closely(f: Fire) -> Decision | None:

@@ -72,3 +72,17 @@ def test_identity_is_the_tracks_vote_and_unidentified_people_wait(facility) -> N
     assert run(HazardWatch(facility, "g1_0"), one_bad_crop, t0=noon) == []
     far = Sighting(Detection("person", (70, 50, 74, 60), 0.9, 40), 0.0, "", (36.0, 36.0, 0.9), None)
     assert run(HazardWatch(facility, "g1_0"), [[far]] * 10, t0=noon) == []  # seen, not yet identified
+
+
+def test_fire_stages_and_identity_votes_are_exposed_for_the_percepts(facility) -> None:
+    noon = 12 * 3600.0
+    watch = HazardWatch(facility, "g1_0")
+    run(watch, [[fire(20.0, 5.0), person(36.0, 36.0, UNKNOWN)]] * 2, t0=noon)
+    assert watch.identities() == {}  # two frames: fewer than the three votes a decision needs
+    run(watch, [[fire(20.0, 5.0), person(36.0, 36.0, QA if i == 1 else UNKNOWN)] for i in range(4)], t0=noon + 0.4)
+    (fire_id, stage), = watch.fire_stages.items()
+    assert fire_id in {t.track_id for t in watch.tracker.tracks()} and stage.number >= 1
+    (_, (who, votes)), = watch.identities().items()
+    assert who == Match(None, 0.31, None, False) and votes == 5  # 5 of the 6 frames said unknown
+    run(watch, [[]] * 40, t0=noon + 2.0)  # both tracks die: nothing is kept for them
+    assert watch.fire_stages == {} and watch.identities() == {}
