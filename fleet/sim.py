@@ -20,6 +20,7 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede importing mujoco
 
 import argparse
+import dataclasses
 import logging
 import math
 import signal
@@ -34,6 +35,7 @@ import mujoco
 import numpy as np
 import zenoh
 
+from fleet.battery import Battery, BatteryConfig
 from fleet.bms import DEFAULT_MAX_SKEW_S, Actuators, AuditLog, Bms, BmsNode, default_audit_path
 from fleet.hazards.groundtruth import GroundTruth, ground_truth
 from fleet.hazards.manager import Hazards
@@ -129,6 +131,8 @@ class SimConfig:
     """Suppression systems offline and valves not responding for the whole run."""
     actuator_fault_rate: float = 0.0
     """Probability that each actuator the scenario's hazards call for fails (fleet/scenarios.py)."""
+    battery: BatteryConfig = field(default_factory=BatteryConfig)
+    """Every robot's battery and the docks' chargers (fleet/battery.py)."""
 
     @property
     def robot_ids(self) -> list[str]:
@@ -182,6 +186,9 @@ class Simulator:
         self.data = mujoco.MjData(self.world.model)
         rng = np.random.default_rng(config.seed)
         self.locomotion = make_locomotion(config.locomotion, self.world, self.data, rng=rng)
+        docks = [d.position for d in facility.docks]
+        self.batteries = {rid: Battery(config.battery, docks, self.locomotion.distance(rid))
+                          for rid in self.locomotion.robot_ids}
         self.camera = (RgbdCamera(self.world.model, self.world.index.robots, config.camera)
                        if config.cameras else None)
         # Hazards and thermal noise draw from their own seeded streams, so adding them leaves
@@ -291,7 +298,8 @@ class Simulator:
         stamp = self.stamp
         out: list[tuple[str, str, object]] = []
         for rid in self.robot_ids:
-            out.append((rid, "odom", odometry(rid, stamp, self.locomotion.state(rid))))
+            odom = odometry(rid, stamp, self.locomotion.state(rid))
+            out.append((rid, "odom", dataclasses.replace(odom, battery=self.batteries[rid].level)))
         if self.camera is not None and self.tick % self.config.camera_every == 0:
             for robot in self.world.index.robots:
                 out.append((robot.robot_id, "rgbd", self.camera.capture(self.data, robot, stamp)))
@@ -314,13 +322,16 @@ class Simulator:
         now = self.stamp
         for rid in self.robot_ids:
             twist = (0.0, 0.0, 0.0)
-            if rid in commands:
+            if rid in commands and not self.batteries[rid].empty:  # a flat robot stands still
                 cmd, received = commands[rid]
                 # A command stamped in the future (clock skew) ages from its arrival instead.
                 if now - min(cmd.stamp, received) <= self.config.command_timeout:
                     twist = (cmd.twist.vx, cmd.twist.vy, cmd.twist.wz)
             self.locomotion.command(rid, *twist)
         self.locomotion.step(self.config.dt)
+        for rid, battery in self.batteries.items():
+            s = self.locomotion.state(rid)
+            battery.update(self.config.dt, self.locomotion.distance(rid), (s.x, s.y))
         with self.plant_lock:  # a BMS request sees the plant before this tick or after it
             self.tick += 1
             self.hazards.update(self.data, self.sim_time)
@@ -613,6 +624,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a suppression system offline or a valve not responding, all run (repeatable)")
     p.add_argument("--actuator-fault-rate", type=float, default=0.0, metavar="P",
                    help="probability that each actuator the scenario's hazards call for fails")
+    p.add_argument("--battery-drain-scale", type=float, default=1.0, metavar="K",
+                   help="batteries drain K times faster than a G1's (~2 h of walking on 9000 mAh)")
+    p.add_argument("--battery-charge-scale", type=float, default=1.0, metavar="K",
+                   help="batteries charge K times faster than on a G1's charger (~2 h from empty)")
+    p.add_argument("--battery-initial", type=float, default=1.0, metavar="LEVEL",
+                   help="every robot's state of charge at the start, 0..1")
     add_transport_args(p)
     return p
 
@@ -660,6 +677,11 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[SimConfig, TransportC
         p.error(f"--facility: {exc}")
     _check_bms_args(p, a, facility)
     try:
+        battery = BatteryConfig(drain_scale=a.battery_drain_scale, charge_scale=a.battery_charge_scale,
+                                initial=a.battery_initial)
+    except ValueError as exc:
+        p.error(f"--battery-*: {exc}")
+    try:
         transport = transport_from_args(a)
     except (ValueError, OSError) as exc:
         p.error(str(exc))
@@ -671,7 +693,7 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[SimConfig, TransportC
         locomotion=a.locomotion, g1_model=a.g1_model, thermal=not a.no_thermal,
         thermal_rate=a.thermal_rate, scenario=a.scenario, truth=a.truth, bms_keys=a.bms_keys,
         bms_audit=a.bms_audit, bms_max_skew=a.bms_max_skew, actuator_faults=tuple(a.actuator_fault),
-        actuator_fault_rate=a.actuator_fault_rate)
+        actuator_fault_rate=a.actuator_fault_rate, battery=battery)
     return config, transport
 
 

@@ -85,6 +85,8 @@ class Odometry:
         pose: base pose in the facility frame.
         twist: base velocity in the body frame.
         z: pelvis height, metres.
+        battery: the state estimator's battery reading, state of charge 0..1, so that the
+            agent can report it in RobotState.
     """
 
     robot_id: str
@@ -92,6 +94,7 @@ class Odometry:
     pose: Pose2D
     twist: Twist2D
     z: float = bounded(0.0, lo=-10.0, hi=10.0)
+    battery: float = bounded(1.0, lo=0.0, hi=1.0)
 
     def __post_init__(self) -> None:
         check_id(self.robot_id, "robot_id")
