@@ -24,6 +24,7 @@ from control_center.alerts import (
 )
 from control_center.center import CenterConfig, ControlCenter, with_default_listen
 from control_center.dispatch import DISPATCH_HOLD
+from control_center.docking import DOCK_BELOW, DOCK_CRITICAL, UNDOCK_ABOVE, check_thresholds
 from control_center.intruders import LOST_AFTER
 from control_center.store import DEFAULT_DB, AlertStore, StoreError
 from shared.facility import FacilityError
@@ -67,6 +68,12 @@ def build_parser() -> tuple[argparse.ArgumentParser, frozenset[str]]:
                      help="release an intruder perimeter after this many seconds without a sighting")
     run.add_argument("--dispatch-hold", type=float, default=DISPATCH_HOLD, metavar="S",
                      help="most seconds a dispatched backup robot holds its post")
+    run.add_argument("--dock-below", type=float, default=DOCK_BELOW, metavar="LEVEL",
+                     help="send a robot whose battery is below LEVEL (0..1) to the nearest free dock")
+    run.add_argument("--undock-above", type=float, default=UNDOCK_ABOVE, metavar="LEVEL",
+                     help="release a docked robot back into the patrol once its battery reaches LEVEL")
+    run.add_argument("--dock-critical", type=float, default=DOCK_CRITICAL, metavar="LEVEL",
+                     help="a perimeter guard or dispatched backup leaves its post to dock only below LEVEL")
     add_transport_args(run, default_mode="router")
     run.set_defaults(func=cmd_run)
 
@@ -211,6 +218,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         print("control center: --escalate-after, --group-distance, --group-window, --intruder-lost-after and "
               "--dispatch-hold must be positive", file=sys.stderr)
         return 2
+    try:
+        check_thresholds(args.dock_below, args.undock_above, args.dock_critical)
+    except ValueError as exc:
+        print(f"control center: --dock-critical, --dock-below, --undock-above: {exc}", file=sys.stderr)
+        return 2
     config = CenterConfig(
         facility=args.facility, site=args.site,
         transport=with_default_listen(transport_from_args(args)),
@@ -219,6 +231,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         group_distance=args.group_distance, group_window=args.group_window,
         webhook_url=args.webhook_url, webhook_secret=secret, notify_urls=notify_urls,
         intruder_lost_after=args.intruder_lost_after, dispatch_hold=args.dispatch_hold,
+        dock_below=args.dock_below, undock_above=args.undock_above, dock_critical=args.dock_critical,
     )
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):

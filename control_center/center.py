@@ -1,7 +1,7 @@
 """The control center: registry, patrol planning and the web map on one loop and one clock.
 
 Each tick: take in what arrived (`FleetRegistry.update`), file alerts and store
-notifications, let the perimeter and dispatch hold robots to goals or release them
+notifications, let docking, the perimeter and dispatch hold robots to goals or release them
 (`GoalBook`), re-split the patrol among the robots no goal holds if that set changed, re-send
 any task or goal a robot does not report running (once per fleet second at most, so a lost
 message heals), hand the web map a snapshot, and in sync mode report the tick done.
@@ -21,6 +21,7 @@ import zenoh
 
 from control_center.alerts import ESCALATE_AFTER, GROUP_DISTANCE, GROUP_WINDOW, AlertService, WebhookSender
 from control_center.dispatch import DISPATCH_HOLD, Dispatcher
+from control_center.docking import DOCK_BELOW, DOCK_CRITICAL, UNDOCK_ABOVE, DockingService
 from control_center.goals import GoalBook
 from control_center.intruders import LOST_AFTER, PerimeterService
 from control_center.notifications import NotificationService
@@ -69,6 +70,9 @@ class CenterConfig:
         notify_urls: channel -> URL that receives that channel's notifications.
         intruder_lost_after: fleet seconds without a sighting before a perimeter is released.
         dispatch_hold: fleet seconds a dispatched backup holds its post at most.
+        dock_below: a patrolling robot below this battery level is sent to the nearest free dock.
+        undock_above: a docked robot at or above this level is released back into the patrol.
+        dock_critical: a robot holding another goal (perimeter, dispatch) docks only below this.
     """
 
     facility: str = "default"
@@ -88,6 +92,9 @@ class CenterConfig:
     notify_urls: Mapping[str, str] = field(default_factory=dict)
     intruder_lost_after: float = LOST_AFTER
     dispatch_hold: float = DISPATCH_HOLD
+    dock_below: float = DOCK_BELOW
+    undock_above: float = UNDOCK_ABOVE
+    dock_critical: float = DOCK_CRITICAL
 
 
 class ControlCenter:
@@ -123,6 +130,8 @@ class ControlCenter:
                 on_stored=self.alerts.changed)
             self.notifications.attach(self.session)
             self.goals = GoalBook(self.store, self._run_tag)
+            self.docking = DockingService(self.facility, dock_below=config.dock_below,
+                                          undock_above=config.undock_above, critical=config.dock_critical)
             self.perimeter = PerimeterService(self.facility, self.keys, self.store,
                                               lost_after=config.intruder_lost_after, lockstep=config.sync)
             self.perimeter.attach(self.session)
@@ -177,6 +186,7 @@ class ControlCenter:
         for r in update.left:
             self.goals.release(r, now, "robot left")
         robots = {r: self.registry.record(r).state for r in self.registry.live}
+        self.docking.step(now, robots, self.goals)  # first: a low robot is no one's guard or backup
         self.perimeter.step(now, robots, self.goals)  # type: ignore[arg-type]
         self.dispatcher.step(now, filed, robots, self.goals)  # type: ignore[arg-type]
         held = self.goals.held

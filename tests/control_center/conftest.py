@@ -137,6 +137,8 @@ class TestRobot:
                  path: tuple[tuple[float, float], ...] = ()) -> None:
         self.session, self.keys, self.robot_id, self.xy, self.mode = session, keys, robot_id, xy, mode
         self.yaw, self.path = yaw, list(path)
+        self.battery = 0.87
+        """The state of charge it reports; a test sets it."""
         self.tasks: list[PatrolTask] = []
         self.goals: list[GoalTask] = []
         self.holding: GoalTask | None = None
@@ -169,7 +171,7 @@ class TestRobot:
             twist=Twist2D(), mode="dispatched" if goal else self.mode,
             task_id=goal.task_id if goal else task.task_id if task else "",
             goal_checkpoint=task.checkpoints[0] if task and task.checkpoints and not goal else "",
-            path=self.path, battery=0.87))
+            path=self.path, battery=self.battery))
 
     def leave(self) -> None:
         """Undeclare the liveliness token, as a robot agent that exits does."""
