@@ -30,6 +30,7 @@ from robot_agent.decision.context import Percepts, ToolContext
 from robot_agent.decision.fire_zones import FireZones
 from robot_agent.decision.hazard_watch import HazardAlert, HazardWatch
 from robot_agent.decision.orchestra import default_orchestra
+from robot_agent.decision.goals import HeldGoal
 from robot_agent.decision.patrol import Patrol
 from robot_agent.decision.react import Budget
 from robot_agent.decision.reasoners import REASONERS, make_reasoner
@@ -55,7 +56,7 @@ from shared.g1 import G1_BODY_RADIUS, G1_MAX_LATERAL_SPEED, G1_MAX_YAW_RATE, G1_
 from shared.keys import Keys
 from shared.messages import (
     MAX_PATH_POINTS, MAX_RECENT_VISITS, Alert, CheckpointVisit, ClockTick, Odometry, PatrolTask, Pose2D, RgbdFrame,
-    RobotState, ThermalFrame, TraceStep, check_id,
+    GoalTask, RobotState, ThermalFrame, TraceStep, check_id,
 )
 from shared.codec import encode
 from shared.signing import KeyFileError, key_of
@@ -165,6 +166,7 @@ class _Inbox:
         self.frame: RgbdFrame | None = None
         self.thermal: ThermalFrame | None = None
         self._tasks: list[PatrolTask] = []
+        self._goals: list[GoalTask] = []
         self._states: dict[str, deque[RobotState]] = {}
 
     def put(self, attr: str, value: object) -> None:
@@ -185,6 +187,17 @@ class _Inbox:
     def put_task(self, task: PatrolTask) -> None:
         with self._lock:
             self._tasks.append(task)
+
+    def put_goal(self, goal: GoalTask) -> None:
+        with self._lock:
+            self._goals.append(goal)
+
+    def take_goals(self, now: float) -> list[GoalTask]:
+        """The goals due at `now` (as tasks), oldest first."""
+        with self._lock:
+            due = [g for g in self._goals if not (self._lockstep and g.stamp >= now)]
+            self._goals = [g for g in self._goals if g not in due]
+            return due
 
     def put_state(self, state: RobotState) -> None:
         with self._lock:
@@ -225,6 +238,8 @@ class Agent:
         self.legs = Legs(self.navigator)
         self.zone_cells = ZoneCells(static)
         self.patrol = Patrol(facility)
+        self.held = HeldGoal(config.robot_id)
+        """The control center's goal (perimeter post, backup post, dock), held over the patrol."""
         self.locomotion = make_locomotion(config.locomotion, session, keys, rid)
         self.alerts = AlertSender(session, keys, rid, state_dir=config.state_dir)
         self.watch = HazardWatch(facility, rid, utc_offset_h=config.utc_offset_h)
@@ -271,6 +286,8 @@ class Agent:
                 ThermalFrame, lambda _k, m: inbox.put("thermal", m), self.drops)),
             session.declare_subscriber(keys.task(rid), typed_handler(
                 PatrolTask, lambda _k, m: inbox.put_task(m), self.drops)),
+            session.declare_subscriber(keys.goal(rid), typed_handler(
+                GoalTask, lambda _k, m: inbox.put_goal(m), self.drops)),
             session.declare_subscriber(keys.state("*"), typed_handler(
                 RobotState, lambda k, m: inbox.put_state(m) if keys.robot_of(k) == m.robot_id else None, self.drops)),
             # The fleet's fire alerts and ends of responses: which zones another robot may flood.
@@ -294,10 +311,19 @@ class Agent:
             log.warning("tick %d: sensor data %s did not arrive", tick.tick, tick.sensors)
         odom, frame, task = self._inbox.take(now)
         self.alerts.pump(now)
+        if task is not None and task.robot_id == self.config.robot_id and self.held.task is not None:
+            self.held.release()  # any PatrolTask ends a goal (docs/PROTOCOL.md, "Goals")
+            self.legs.release()
         if task is not None and task.robot_id == self.config.robot_id and task.task_id != self.patrol.task_id:
             unknown = self.patrol.assign(task, now)
             if unknown:
                 log.warning("task %s names unknown checkpoints %s; skipping them", task.task_id, unknown)
+            self.legs.release()
+        for goal in self._inbox.take_goals(now):
+            if self.held.offer(goal, now):
+                log.info("goal %s (%s): to (%.1f, %.1f)", goal.task_id, goal.kind, *goal.goal)
+                self.legs.release()
+        if self.held.expire(now):
             self.legs.release()
         if odom is None:
             self.locomotion.command(0.0, 0.0, 0.0, now)  # no pose yet: nothing to plan from
@@ -365,15 +391,19 @@ class Agent:
 
     def _drive(self, pose: tuple[float, float, float], velocity: tuple[float, float, float],
                now: float) -> tuple[float, float, float]:
-        """This tick's command: out of a closed zone first, then the leading response, else the patrol."""
+        """This tick's command: out of a closed zone first, then the leading response, then the
+        control center's goal, else the patrol."""
         exit_walk = self._keep_out(pose)
         driver = self.responder.driver()
-        if exit_walk is not None or driver is not None:
+        held = self.held.intent(pose[:2])
+        if exit_walk is not None or driver is not None or held is not None:
             self.patrol.goal_since = now  # the patrol's clock for the next checkpoint waits too
         if exit_walk is not None:
             return self.legs.drive(KEEP_OUT, exit_walk, pose, velocity)
         if driver is not None:
             return self.legs.drive(driver, driver.intent, pose, velocity)
+        if held is not None:
+            return self.legs.drive(self.held, held, pose, velocity)
         return self._patrol(pose, velocity, now)
 
     def _keep_out(self, pose: tuple[float, float, float]) -> Intent | None:
@@ -424,13 +454,15 @@ class Agent:
         path = self.navigator.path_xy
         if len(path) > MAX_PATH_POINTS:
             path = path[np.linspace(0, len(path) - 1, MAX_PATH_POINTS).astype(int)]
-        goal = self.patrol.goal
-        responding = self._exit is not None or self.responder.busy
+        held = self.held.task
+        goal = self.patrol.goal if held is None else None
+        responding = self._exit is not None or self.responder.busy or held is not None
         self._state_pub.put(encode(RobotState(
             robot_id=self.config.robot_id, stamp=now,
             pose=Pose2D(x=odom.pose.x, y=odom.pose.y, yaw=odom.pose.yaw),
             twist=self.locomotion.last, mode="dispatched" if responding else "patrol" if goal else "idle",
-            task_id=self.patrol.task_id, goal_checkpoint=goal.id if goal else "",
+            task_id=held.task_id if held is not None else self.patrol.task_id,
+            goal_checkpoint=goal.id if goal else "",
             path=[(round(float(x), 2), round(float(y), 2)) for x, y in path],
             visited=self.visits,
             battery=odom.battery,
