@@ -9,7 +9,8 @@ personnel database. `step` runs every open response each tick and publishes each
 a `TraceStep` on `robot/{id}/trace`; a finished response is dropped.
 
 - One response per hazard: an alert of the same kind near an open response's (a fire's stage
-  rising, smoke turning to flame) adds nothing.
+  rising, smoke turning to flame), or a fire alert in the zone an open fire response's
+  suppression would flood, adds nothing.
 - One driver: the legs follow the open response of the highest priority (fire, then intruder,
   then pipe; the earliest first); the others go on reasoning and waiting, and their walks
   start when their turn comes. The patrol waits while any response is open.
@@ -20,6 +21,7 @@ a `TraceStep` on `robot/{id}/trace`; a finished response is dropped.
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 from collections.abc import Callable
@@ -124,9 +126,11 @@ class Responder:
         """A hazard was just alerted as `alert_id`: respond to it, unless a response to it is open."""
         kind = family(alert.hazard)
         near = SAME_HAZARD_M.get(kind, 0.0)
+        flooded = self.fire_zones.zone_of(alert.position[:2]) if kind == "fire" else None
         for inc in [o.response.incident for o in self.open] + self.waiting:
             same_track = bool(alert.track_id) and alert.track_id == inc.track_id
-            if family(inc.hazard) == kind and (same_track or math.dist(alert.position[:2], inc.xy) <= near):
+            same_zone = flooded is not None and self.fire_zones.zone_of(inc.xy) == flooded
+            if family(inc.hazard) == kind and (same_track or same_zone or math.dist(alert.position[:2], inc.xy) <= near):
                 return
         incident = Incident(alert_id, alert.hazard, alert.position, now, alert.severity, alert.stage,
                             alert.summary, alert.track_id)
@@ -172,6 +176,8 @@ class Responder:
         for o in list(self.open):
             r = o.response
             for s in r.step(now):
+                log.info("%s step %d: %s -> %s %s: %s", r.incident.response_id, s.index, s.thought, s.tool or "done",
+                         json.dumps(dict(s.arguments), default=repr), clip(s.observation, 200))
                 self._trace_pub.put(encode(trace_step(s, self.robot_id, r.incident.response_id)))
             if r.done:
                 log.info("response %s over: %s", r.incident.response_id, r.outcome)

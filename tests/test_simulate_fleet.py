@@ -136,3 +136,39 @@ def test_a_fire_in_the_plant_is_alerted_where_it_burns(tmp_path: Path) -> None:
             and ((a["position"][0] - seat[0]) ** 2 + (a["position"][1] - seat[1]) ** 2) ** 0.5 < 3.0]
     assert near, f"no fire or smoke alert within 3 m of {fire.place} at {seat}: {alerts}"
     assert near[0]["time"] > fire.at and near[0]["severity"] > 0
+
+
+def _without_timings(report: dict) -> dict:
+    """The report less the reasoners' own wall-clock timings, the one part a seed does not fix."""
+    out = json.loads(json.dumps(report))
+    for inc in out["incidents"]:
+        for r in inc["responses"]:
+            r.pop("reasoning_ms")
+            for s in r["steps"]:
+                s.pop("elapsed_ms")
+    return out
+
+
+@pytest.mark.slow
+def test_a_fire_is_responded_to_and_the_same_seed_repeats_the_response(tmp_path: Path) -> None:
+    reports = []
+    for name in ("first", "second"):
+        report, truth = tmp_path / f"{name}.json", tmp_path / f"{name}.truth.jsonl"
+        proc, _ = _launch("--headless", "--robots", "2", "--scenario", "fire", "--duration", "75", "--sync",
+                          "--seed", "1", "--report", str(report), "--truth", str(truth))
+        out, _ = proc.communicate(timeout=900)
+        assert proc.returncode == 0, out
+        reports.append(json.loads(report.read_text()))
+    first = reports[0]
+    responses = [r for inc in first["incidents"] for r in inc["responses"]]
+    fire = next(r for r in responses if r["id"] in {a["id"] for a in first["alerts"] if a["hazard"] in ("fire", "smoke")})
+    tools = [s["tool"] for s in fire["steps"]]
+    assert tools[0] == "perception_fire_smoke" and "actuation_power_isolation" in tools  # power first, then watch
+    alerted = next(a["time"] for a in first["alerts"] if a["id"] == fire["id"])
+    assert fire["reasoners"] == ["planner"] and fire["started"] == pytest.approx(alerted + 0.05)  # the next tick
+    cut = [b for b in first["bms"] if b["kind"] == "circuit" and b["value"] is False]
+    assert cut and cut[0]["time"] >= fire["started"]
+    events = [json.loads(line) for line in (tmp_path / "first.truth.jsonl").read_text().splitlines()]
+    assert any(e["event"] == "isolated" and e["circuit"] == "circuit_conveyor" for e in events)  # it hit the fire
+    assert first["messages"]["robot.trace"] >= len(fire["steps"])
+    assert _without_timings(reports[1]) == _without_timings(first)

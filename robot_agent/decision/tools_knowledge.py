@@ -23,6 +23,8 @@ STANDOFF_BEARINGS = 16
 STANDOFF_CHOICES = 8
 OUTSIDE_REACH_M = 40.0
 RING_STEP_M = 2.0
+OUTSIDE_MARGIN_M = 1.0
+"""A way out of a zone lies at least this far outside it: a walk ends within half a metre of its goal."""
 
 
 def project(points: tuple[tuple[float, float], ...], xy: XY) -> tuple[float, float]:
@@ -46,18 +48,24 @@ def footprint_distance(e: Equipment, xy: XY) -> float:
     return max(0.0, -cv2.pointPolygonTest(contour, (float(xy[0]), float(xy[1])), True))
 
 
+def outside_by(zone: Zone, xy: XY) -> float:
+    """How far a point lies outside a zone's polygon, metres (negative inside)."""
+    contour = np.asarray(zone.polygon, dtype=np.float32).reshape(-1, 1, 2)
+    return -cv2.pointPolygonTest(contour, (float(xy[0]), float(xy[1])), True)
+
+
 def standoff_points(ctx: ToolContext, center: XY, radius: float, outside: Zone | None = None) -> list[dict[str, Any]]:
     """Floor points `radius` from `center`, reachable ones first, by walking distance from the robot.
 
     With a zone to stay out of, the points lie on rings from `radius` out to OUTSIDE_REACH_M
-    and outside that zone: the nearest ways out of a discharge zone.
+    and at least OUTSIDE_MARGIN_M outside that zone: the nearest ways out of a discharge zone.
     """
     xmin, ymin, xmax, ymax = ctx.facility.bounds
     radii = [radius] if outside is None else np.arange(radius, max(radius, OUTSIDE_REACH_M) + 1e-9, RING_STEP_M)
     ring = [(center[0] + r * math.cos(a), center[1] + r * math.sin(a))
             for r in radii for a in np.linspace(0.0, 2 * math.pi, STANDOFF_BEARINGS, endpoint=False)]
     ring = [(x, y) for x, y in ring if xmin + 0.5 < x < xmax - 0.5 and ymin + 0.5 < y < ymax - 0.5
-            and (outside is None or not outside.contains(x, y))]
+            and (outside is None or outside_by(outside, (x, y)) >= OUTSIDE_MARGIN_M)]
     routes = ctx.mobility.route_lengths(ring)
     ranked = sorted(zip(routes, ring), key=lambda r: (r[0] is None, r[0] or 0.0))
     return [{"xy": xy_list(xy), "route_m": None if route is None else rounded(route, 1)}

@@ -8,8 +8,9 @@ stage. Then act on what was found:
 - electrical equipment near: isolate its power before anything else;
 - stage 1-2: update the control center, isolate the power of the equipment at the fire,
   prepare suppression (check a system covering the zone is online), retreat to a safe distance;
-- stage 3-4, a fire still growing after its power was cut, a fire still burning LINGER_S after
-  its power was cut (or after the first look, with no power to cut), or any fire among
+- stage 3-4, a fire still growing after its power was cut, flames still there LINGER_S after
+  the power was cut (or after the first look, with no power to cut) or smoke still there
+  LINGER_S after it (smoke alone, with nothing to cut, is watched), or any fire among
   chemicals (it can flash over, and from the hazmat standoff depth no longer tracks its
   stage): emergency services, leave the discharge zone (the system floods all of it), wait for
   other robots still inside it to leave (they keep out of a zone another robot responds to a
@@ -39,10 +40,10 @@ OUT_LOOKS = 2
 """Looks in a row, RECHECK_S apart, that find no fire at its place before it counts as out."""
 STILL_GROWING_S = 20.0
 """A stage-2 fire still growing this long after its power was cut is treated as stage 3."""
-LINGER_S = 60.0
-"""A fire still seen this long after its power was cut (else after the first look) is suppressed:
-an isolated fire decays over minutes, and one that isolation alone does not put out promptly
-gets the suppression it was prepared for."""
+LINGER_S = 30.0
+"""A fire still seen this long after its power was cut (flames: else after the first look) is
+suppressed: cutting the power stops an electrical fire at once, and one that goes on burning
+is fed by something else, so it gets the suppression it was prepared for."""
 CLEAR_WAIT_S = 60.0
 """Longest wait for other robots to leave the discharge zone; then the fire cannot wait longer."""
 CLEAR_POLL_S = 2.0
@@ -95,16 +96,18 @@ def still_growing(h: History, now: float) -> bool:
     return bool(cuts) and sev is not None and sev["growing"] and now - max(cuts) >= STILL_GROWING_S
 
 
-def lingering(h: History, inc: Incident, now: float) -> bool:
-    """Still seen at its place LINGER_S after the last cut of its power (or the first look)."""
+def lingering(h: History, inc: Incident) -> bool:
+    """A look LINGER_S or more after the last cut of its power (flames: or after the first look)
+    still saw flames at its place, or a smoke incident's smoke. It stays so once seen: from
+    outside the discharge zone the fire may be out of the camera's range."""
     cuts = [s.stamp for s in h.calls(ISOLATE, action="isolate") if s.ok]
     looks = [s for s in h.calls(LOOK) if s.ok and "point" in s.data]
     if not looks:
         return False
-    since = max(cuts) if cuts else looks[0].stamp
-    point = looks[-1].data["point"]
-    seen = point["fire_there"] or (inc.hazard == "smoke" and point["smoke_there"])
-    return seen and now - since >= LINGER_S
+    flames_since = max(cuts) if cuts else looks[0].stamp
+    return any((s.data["point"]["fire_there"] and s.stamp - flames_since >= LINGER_S)
+               or (inc.hazard == "smoke" and s.data["point"]["smoke_there"] and cuts and s.stamp - max(cuts) >= LINGER_S)
+               for s in looks)
 
 
 @dataclass(frozen=True)
@@ -130,8 +133,14 @@ class Fire:
 
     @property
     def severe(self) -> bool:
-        return (self.stage >= 3 or self.spill["hazmat"] or still_growing(self.h, self.now)
-                or lingering(self.h, self.inc, self.now))
+        return (self.peak_stage >= 3 or self.spill["hazmat"] or still_growing(self.h, self.now)
+                or lingering(self.h, self.inc))
+
+    @property
+    def peak_stage(self) -> int:
+        """The highest stage estimated so far: a fire out of sight (from outside its zone, say)
+        reads stage 0 and is no less dangerous for it."""
+        return max([self.stage, *(int(s.data["stage"]) for s in self.h.calls(SEVERITY) if s.ok)])
 
     @property
     def system(self) -> str | None:

@@ -10,11 +10,11 @@ from pathlib import Path
 
 import pytest
 
-from robot_agent.decision.context import Identity
+from robot_agent.decision.context import Identity, Incident
 from robot_agent.decision.orchestra import default_orchestra
 from robot_agent.decision.react import Budget
 from robot_agent.decision.reasoners import make_reasoner
-from robot_agent.decision.reasoners.base import Call
+from robot_agent.decision.reasoners.base import Call, Step
 from shared.facility import Facility, load_facility, parse_facility, resolve_facility_path
 from tests.robot_agent.decision.fakes import actions, fire_scene, first, intruder_scene, pipe_scene, run_response, tools
 
@@ -263,3 +263,59 @@ def test_the_planner_takes_over_any_history_a_model_leaves_it(facility, tmp_path
             plant, inc = intruder_scene(facility, 23.0, Identity(None, None, False, 4, 0.3))
         r = run_response(plant, inc, ThenPlanner(rng, rng.randint(1, 12), words), 300)
         assert r.outcome != "error", r.steps[-1].thought
+
+
+def _look(t: float, fire: bool, smoke: bool) -> Step:
+    return Step(0, t, "planner", "look", "perception_fire_smoke", {}, "", data={"point": {
+        "in_view": True, "fire_there": fire, "smoke_there": smoke}})
+
+
+def test_a_fire_that_outlasts_its_power_cut_lingers_and_stays_so() -> None:
+    from robot_agent.decision.reasoners.history import History
+    from robot_agent.decision.reasoners.planner_fire import LINGER_S, lingering
+    cut = Step(0, 100.0, "planner", "cut", "actuation_power_isolation", {"action": "isolate"}, "")
+    smoke = Incident("g1_0-1", "smoke", (27.0, 12.5, 1.0), 99.0)
+    fire = replace(smoke, hazard="fire")
+    assert not lingering(History([cut, _look(100.0 + LINGER_S - 1, False, True)]), smoke)
+    assert lingering(History([cut, _look(100.0 + LINGER_S, False, True)]), smoke)
+    assert not lingering(History([_look(99.0, False, True), _look(200.0, False, True)]), smoke)  # nothing was cut
+    assert not lingering(History([cut, _look(200.0, False, True)]), fire)  # smoke is not flames
+    assert lingering(History([_look(99.0, True, False), _look(99.0 + LINGER_S, True, False)]), fire)
+    # Seen lingering once, it stays so from out of the camera's range (outside its zone).
+    assert lingering(History([cut, _look(140.0, True, False), _look(150.0, False, False)]), fire)
+
+
+def test_the_discharge_waits_for_other_robots_to_leave_the_zone_but_not_for_ever(facility) -> None:
+    from robot_agent.decision.react import Response
+    from robot_agent.decision.reasoners.planner_fire import CLEAR_WAIT_S
+    for leaves_at in (20.0, None):
+        plant, inc = fire_scene(facility, (13.0, 10.2), "production_floor", "circuit_cnc_a", (16.0, 10.5, math.pi))
+        plant.fire.s = 0.06  # fully developed: suppress at once
+        plant.percepts.fleet = {"g1_1": (30.0, 20.0)}  # on the floor
+        response = Response(inc, PLANNER, default_orchestra(), plant.context())
+        stood_clear = None
+        while not any(q[1] == "suppress" for q in plant.requests) and plant.percepts.now < inc.opened_at + 300:
+            response.step(plant.percepts.now)
+            plant.advance(1.0)
+            here = facility.zone_at(*plant.percepts.pose[:2])
+            if stood_clear is None and (here is None or here.id != "production_floor"):
+                stood_clear = plant.percepts.now
+            if leaves_at is not None and stood_clear is not None and plant.percepts.now >= stood_clear + leaves_at:
+                plant.percepts.fleet = {"g1_1": (30.0, 28.0)}  # in the pipe rack aisle
+        suppress = next(q[0] for q in plant.requests if q[1] == "suppress")
+        waits = [s for s in response.steps if s.tool == "wait" and "g1_1 still inside" in s.thought]
+        assert waits, "it never waited for g1_1"
+        if leaves_at is not None:
+            assert stood_clear + leaves_at <= suppress <= stood_clear + leaves_at + 5.0
+        else:
+            assert CLEAR_WAIT_S <= suppress - waits[0].stamp <= CLEAR_WAIT_S + 5.0
+
+
+def test_a_decaying_fire_out_of_sight_from_outside_its_zone_is_still_suppressed(facility) -> None:
+    # Stage 4 (decay) calls for suppression; from outside the floor the fire is out of the
+    # camera's range and reads stage 0, which must not call the discharge off.
+    plant, inc = fire_scene(facility, (27.0, 12.5), "production_floor", "circuit_conveyor", (27.0, 17.5, -math.pi / 2))
+    r = run_response(plant, inc, PLANNER, 400)
+    assert [a for a, _ in actions(plant)] == ["isolate_power", "suppress"]
+    assert outside_at_discharge(plant, facility, "production_floor")
+    assert r.outcome == "resolved" and plant.fire.out
