@@ -5,7 +5,9 @@
     the map (playwright, never `playwright install`), and N Alerts published one at a time
     from this process, each with a unique summary; each is timed from just before the put
     until `document.body.innerText` contains the summary (page.wait_for_function, polled
-    every animation frame). One warm-up alert is not counted.
+    every animation frame). One warm-up alert is not counted. The server's share: until the
+    viser websocket frame carrying the summary reaches the page (playwright's framereceived,
+    zstd-decoded; an upper bound: playwright hands events over while it waits).
 (b) Storm: a headless control center with a temp DB, and --sender-procs subprocesses (this
     script with --storm-sender; default 4) sharing 20 robot `AlertSender`s, each process one
     zenoh session, raising RATE alerts/s in all (never faster; what they reach is reported)
@@ -127,6 +129,19 @@ def _pct(values: list[float], q: float) -> float:
 # ----------------------------------------------------------------------------- (a) latency
 
 
+def _viser_frame(payload: bytes) -> bytes:
+    """The msgpack part of one of viser's websocket frames: [8 B size][8 B compressed size][zstd]."""
+    import zstandard
+
+    if len(payload) < 16:
+        return b""
+    size, packed = int.from_bytes(payload[:8], "little"), int.from_bytes(payload[8:16], "little")
+    try:
+        return zstandard.ZstdDecompressor().decompress(payload[16:16 + packed], max_output_size=size)
+    except zstandard.ZstdError:
+        return b""
+
+
 def bench_latency(n: int, tmp: Path) -> dict[str, Any]:
     from playwright.sync_api import sync_playwright
 
@@ -140,10 +155,13 @@ def bench_latency(n: int, tmp: Path) -> dict[str, Any]:
     try:
         url = center.wait_for("control center map:").split(": ", 1)[1].strip()
         center.wait_for("control center ready")
-        keys, samples = Keys(), []
+        keys, samples, wire = Keys(), [], []
         with _session(zport) as session, sync_playwright() as pw:
             browser = _browser(pw)
             page = browser.new_context(viewport={"width": 1200, "height": 900}).new_page()
+            frames: list[tuple[float, bytes]] = []  # (perf_counter when playwright hands it over, payload)
+            page.on("websocket", lambda ws: ws.on("framereceived", lambda payload: frames.append(
+                (time.perf_counter(), payload if isinstance(payload, bytes) else payload.encode()))))
             page.goto(url, wait_until="load", timeout=60_000)
             for k in range(n + 1):
                 summary = f"bench alert {k} {os.urandom(4).hex()}"
@@ -153,13 +171,20 @@ def bench_latency(n: int, tmp: Path) -> dict[str, Any]:
                 put(session, keys.alert(alert.alert_id), alert)
                 page.wait_for_function(f"() => document.body.innerText.includes({json.dumps(summary)})",
                                        timeout=30_000)
+                shown_ms = (time.perf_counter() - t0) * 1000
+                needle = summary.encode()
+                arrived = next((t for t, payload in frames if needle in _viser_frame(payload)), None)
                 if k:  # the first one warms up the panel
-                    samples.append((time.perf_counter() - t0) * 1000)
+                    samples.append(shown_ms)
+                    if arrived is not None:
+                        wire.append((arrived - t0) * 1000)
             browser.close()
     finally:
         center.stop()
     return {"n": len(samples), "median_ms": statistics.median(samples), "p95_ms": _pct(samples, 0.95),
-            "min_ms": min(samples), "max_ms": max(samples)}
+            "min_ms": min(samples), "max_ms": max(samples),
+            "to_websocket_n": len(wire), "to_websocket_median_ms": statistics.median(wire) if wire else None,
+            "to_websocket_p95_ms": _pct(wire, 0.95) if wire else None}
 
 
 # ----------------------------------------------------------------------------- (b) storm

@@ -1,8 +1,8 @@
 """The operator's web map: the plant, the robots, their paths and the patrol's progress.
 
 The control center's loop hands the map a `FleetSnapshot` each tick (`WebMap.show`, which only
-swaps a reference); a render thread wakes at most `max_rate` times a second and pushes to viser
-only the scene nodes whose content changed. Viser serves the page and the websocket on its own
+swaps a reference); a render thread draws the scene at most `max_rate` times a second, pushing
+to viser only the scene nodes whose content changed, and the alerts as soon as they change. Viser serves the page and the websocket on its own
 threads, so a slow browser never slows the tick loop.
 
 Alerts arrive the same way (`WebMap.show_alerts`, an `AlertsView`): the Alerts panel lists
@@ -108,6 +108,7 @@ class _WebMapState:
     robot_colours: dict[str, Rgb] = field(default_factory=dict)
     marker_colours: dict[str, Rgb] = field(default_factory=dict)
     pending: FleetSnapshot | None = None
+    shown: FleetSnapshot | None = None
     wake: threading.Event = field(default_factory=threading.Event)
     stop: threading.Event = field(default_factory=threading.Event)
     thread: threading.Thread | None = None
@@ -201,23 +202,26 @@ class WebMap:
     # ------------------------------------------------------------- render thread
 
     def _render_loop(self) -> None:
+        # Alerts go out as soon as they change (an operator waits for them); the scene at most
+        # `max_rate` times a second (it changes every tick).
         st = self._state
+        next_scene = 0.0
         while not st.stop.is_set():
-            st.wake.wait()
+            st.wake.wait(timeout=self._period)
             st.wake.clear()
-            snapshot, started = st.pending, time.monotonic()
             if st.stop.is_set():
                 continue
             try:
-                if snapshot is not None:
-                    self._render(snapshot)
                 alerts = st.pending_alerts
                 if alerts is not None and alerts is not st.shown_alerts:
                     self._render_alerts(alerts)
                     st.shown_alerts = alerts
+                snapshot, now = st.pending, time.monotonic()
+                if snapshot is not None and snapshot is not st.shown and now >= next_scene:
+                    self._render(snapshot)
+                    st.shown, next_scene = snapshot, now + self._period
             except (RuntimeError, ValueError) as exc:  # a closing server, a bad value
                 log.warning("web map update failed: %s", exc)
-            st.stop.wait(max(0.0, self._period - (time.monotonic() - started)))
 
     def _render(self, snap: FleetSnapshot) -> None:
         st = self._state
