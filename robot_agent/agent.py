@@ -80,6 +80,8 @@ EXIT_MARGIN_M = 1.0
 """A robot leaving a closed zone walks to a point at least this far outside it."""
 LLM_ENV = {"url": "SAFEGUARD_LLM_URL", "model": "SAFEGUARD_LLM_MODEL"}
 """Environment defaults of --llm-url and --llm-model (simulate_fleet.py's agents inherit them)."""
+LOOK_SETTLE_S = 0.2
+"""A thermal frame for a look at a valve is taken at least this long after the turn ended."""
 KEEP_OUT = "keep_out"
 """The legs' owner while the robot walks out of a closed zone."""
 
@@ -273,6 +275,10 @@ class Agent:
         """The checkpoint reached last."""
         self._exit: Intent | None = None
         """The walk out of a closed zone, while the robot stands in one."""
+        self._looks: list[Intent] = []
+        """At a checkpoint: the valves still to face and inspect (Patrol.looks)."""
+        self._faced_at: float | None = None
+        """When the robot came to face the current look's valve."""
         self.drops = DropCounter()
         self._inbox = inbox = _Inbox(lockstep=config.sync)
         self._last_frame_stamp = -1.0
@@ -316,6 +322,7 @@ class Agent:
             self.legs.release()
         if task is not None and task.robot_id == self.config.robot_id and task.task_id != self.patrol.task_id:
             unknown = self.patrol.assign(task, now)
+            self._looks = []
             if unknown:
                 log.warning("task %s names unknown checkpoints %s; skipping them", task.task_id, unknown)
             self.legs.release()
@@ -431,11 +438,16 @@ class Agent:
         patrol = self.patrol
         if patrol.goal is None:
             return 0.0, 0.0, 0.0
+        if self._looks:
+            return self._look(pose, velocity, now)
         if patrol.reached(pose[0], pose[1]):
             visit = CheckpointVisit(robot_id=self.config.robot_id, checkpoint_id=patrol.goal.id, stamp=now)
             self.visits = [*self.visits[-(MAX_RECENT_VISITS - 1):], visit]
             put(self._session, self.keys.checkpoint(self.config.robot_id), visit)
             self._at = patrol.goal
+            self._looks = [Intent(face=v) for v in patrol.looks(patrol.goal, pose[2])]
+            if self._looks:
+                return self._look(pose, velocity, now)
             self._inspect_pipes(patrol.goal.id, now)
             patrol.advance(now)
         elif patrol.overdue(now):
@@ -449,6 +461,29 @@ class Agent:
         else:
             return 0.0, 0.0, 0.0
         return self.legs.drive(patrol, Intent(goal=patrol.goal.position), pose, velocity)
+
+    def _look(self, pose: tuple[float, float, float], velocity: tuple[float, float, float],
+              now: float) -> tuple[float, float, float]:
+        """At a checkpoint: turn to the next valve, inspect the pipes with a thermal frame taken
+        once facing it, and move on after the last."""
+        if self._checkpoint_at(pose) is None:  # a response walked it away: on to the next checkpoint
+            self._looks, self._faced_at = [], None
+            self.patrol.advance(now)
+            return 0.0, 0.0, 0.0
+        look = self._looks[0]
+        command = self.legs.drive(self.patrol, look, pose, velocity)
+        if not look.arrived:
+            return command
+        if self._faced_at is None:
+            self._faced_at = now
+        frame = self._inbox.thermal
+        if frame is not None and frame.stamp >= self._faced_at + LOOK_SETTLE_S and self._at is not None:
+            self._inspect_pipes(self._at.id, now)
+            self._looks.pop(0)
+            self._faced_at = None
+            if not self._looks:
+                self.patrol.advance(now)
+        return command
 
     def _publish_state(self, odom: Odometry, now: float) -> None:
         path = self.navigator.path_xy

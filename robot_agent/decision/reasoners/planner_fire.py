@@ -10,7 +10,7 @@ stage. Then act on what was found:
   prepare suppression (check a system covering the zone is online), retreat to a safe distance;
 - stage 3-4, a fire still growing after its power was cut, flames still there LINGER_S after
   the power was cut (or after the first look, with no power to cut) or smoke still there
-  LINGER_S after it (smoke alone, with nothing to cut, is watched), or any fire among
+  LINGER_S after it, or any fire among
   chemicals (it can flash over, and from the hazmat standoff depth no longer tracks its
   stage): emergency services, leave the discharge zone (the system floods all of it), wait for
   other robots still inside it to leave (they keep out of a zone another robot responds to a
@@ -19,6 +19,10 @@ stage. Then act on what was found:
 - the primary action unavailable: another system covering the zone; with none, isolate the
   power anyway and call emergency services; a blocked standoff: another standoff point;
 - then watch every 10 s until two looks in a row find no fire where it was.
+
+Smoke with no flame seen is the detector's least sure class, so it is never flooded on sight:
+only once it outlasted a power cut by LINGER_S; with nothing to cut it is watched for
+SMOKE_WATCH_S and handed to the operators.
 """
 
 from __future__ import annotations
@@ -44,6 +48,9 @@ LINGER_S = 30.0
 """A fire still seen this long after its power was cut (flames: else after the first look) is
 suppressed: cutting the power stops an electrical fire at once, and one that goes on burning
 is fed by something else, so it gets the suppression it was prepared for."""
+SMOKE_WATCH_S = 90.0
+"""Smoke with no flame and no power to cut is handed to the operators after this long (its
+zone stays closed to the other robots while the response runs)."""
 CLEAR_WAIT_S = 60.0
 """Longest wait for other robots to leave the discharge zone; then the fire cannot wait longer."""
 CLEAR_POLL_S = 2.0
@@ -132,7 +139,15 @@ class Fire:
         return [c for c in dict.fromkeys(feeding) if not self.h.tried(ISOLATE, circuit_id=c, action="isolate")]
 
     @property
+    def flames(self) -> bool:
+        """A flame was alerted or seen: smoke alone is less sure (the detector's smoke is its weakest class)."""
+        return self.inc.hazard == "fire" or any(
+            s.ok and (s.data["fire_tracks"] or s.data.get("point", {}).get("fire_there")) for s in self.h.calls(LOOK))
+
+    @property
     def severe(self) -> bool:
+        if not self.flames:  # smoke alone is flooded only once it outlasted a power cut
+            return lingering(self.h, self.inc)
         return (self.peak_stage >= 3 or self.spill["hazmat"] or still_growing(self.h, self.now)
                 or lingering(self.h, self.inc))
 
@@ -302,6 +317,16 @@ def isolate_late(f: Fire) -> Decision | None:
     return f.isolate("Suppression is on; now isolate {circuit} too.") if f.pending else None
 
 
+def hand_over_smoke(f: Fire) -> Decision | None:
+    """Smoke with no flame and nothing to cut, still there after SMOKE_WATCH_S: the operators check it."""
+    if f.flames or f.discharged or f.h.succeeded(ISOLATE, action="isolate") or f.now - f.inc.opened_at < SMOKE_WATCH_S:
+        return None
+    if not f.h.tried(ALERT, to="operators"):
+        return Call(f"Smoke {f.where} for {f.now - f.inc.opened_at:.0f} s, no flame, no power to cut: ask the operators "
+                    "to check it.", ALERT, {"to": "operators", "text": f"Smoke {f.where}, no flame seen; please check."})
+    return Finish(f"Smoke {f.where}, no flame seen: the operators check it.", "handed_over")
+
+
 def watch(f: Fire) -> Decision:
     faced = [s for s in f.h.steps if s.tool == LOCOMOTION and s.arguments.get("action") == "face"]
     if not f.look.get("point", {}).get("in_view", True) and not (faced and faced[-1].index > _second_last_wait(f.h)):
@@ -311,7 +336,8 @@ def watch(f: Fire) -> Decision:
 
 
 RULES = (hazmat_first, electrical_first, out, tell_control_center, isolate_early, prepare_suppression,
-         isolate_before_water, without_suppression, emergency_services, retreat_then_discharge, isolate_late, watch_closely)
+         isolate_before_water, without_suppression, emergency_services, retreat_then_discharge, isolate_late, watch_closely,
+         hand_over_smoke)
 """In order: the first that has something to do decides; else the robot watches."""
 
 

@@ -114,6 +114,8 @@ class FakeFire:
     peak: float = 0.08
     isolated: bool = False
     suppressed: bool = False
+    kind: str = "fire"
+    """"smoke": its flame stays hidden, the camera sees only its smoke."""
 
     @property
     def out(self) -> bool:
@@ -321,15 +323,16 @@ class FakePlant:
         stages = {}
         if self.fire is not None and not self.fire.out and in_view(p, self.fire.xy):
             near = math.dist(p.pose[:2], self.fire.xy) <= DEPTH_RANGE_M
-            p.sightings.append(Sighting(Detection("fire", (60, 50, 90, 90), 0.9, 800), self.fire.s, "",
+            p.sightings.append(Sighting(Detection(self.fire.kind, (60, 50, 90, 90), 0.9, 800), self.fire.s, "",
                                         (*self.fire.xy, 0.6) if near else None, None))
             if near:
                 self._seen("fire-1")
         if self.fire is not None and self._alive("fire-1"):
-            tracks.append(track("fire-1", "fire", self.fire.xy, self._last_seen["fire-1"], self._first_seen["fire-1"],
-                                severity=self.fire.s, z=0.6))
+            tracks.append(track("fire-1", self.fire.kind, self.fire.xy, self._last_seen["fire-1"],
+                                self._first_seen["fire-1"], severity=self.fire.s, z=0.6))
             seen = self._last_seen["fire-1"] == p.now
-            stages["fire-1"] = self._stage.observe(p.now, self.fire.s if seen else 0.0, 0.0)
+            if self.fire.kind == "fire":
+                stages["fire-1"] = self._stage.observe(p.now, self.fire.s if seen else 0.0, 0.0)
         identities = {}
         if self.person is not None and in_view(p, self.person.xy):
             d = math.dist(p.pose[:2], self.person.xy)

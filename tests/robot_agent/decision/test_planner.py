@@ -319,3 +319,31 @@ def test_a_decaying_fire_out_of_sight_from_outside_its_zone_is_still_suppressed(
     assert [a for a, _ in actions(plant)] == ["isolate_power", "suppress"]
     assert outside_at_discharge(plant, facility, "production_floor")
     assert r.outcome == "resolved" and plant.fire.out
+
+
+def _smoke_scene(facility: Facility, xy: tuple[float, float], zone: str, circuit: str | None,
+                 robot: tuple[float, float, float]):
+    """A fire the camera sees only as smoke (its flame hidden), which goes on burning after a cut."""
+    from tests.robot_agent.decision.fakes import FakeFire, FakePlant
+    plant = FakePlant(facility, robot, now=100.0).with_fire(FakeFire(xy, zone, circuit, s=0.02, kind="smoke"))
+    plant.advance(1.0)
+    return plant, Incident("g1_0-1", "smoke", (*xy, 1.5), plant.percepts.now, 0.02, 0, "smoke", "fire-1")
+
+
+def test_smoke_alone_is_flooded_only_once_it_outlasts_its_power_cut(facility) -> None:
+    from robot_agent.decision.reasoners.planner_fire import LINGER_S
+    plant, inc = _smoke_scene(facility, (27.0, 12.5), "production_floor", "circuit_conveyor", (27.0, 17.5, -math.pi / 2))
+    r = run_response(plant, inc, PLANNER, 400)
+    cut = next(q[0] for q in plant.requests if q[1] == "isolate_power")
+    suppress = next(q[0] for q in plant.requests if q[1] == "suppress")
+    assert cut == inc.opened_at and suppress - cut >= LINGER_S
+    assert outside_at_discharge(plant, facility, "production_floor") and r.outcome == "resolved"
+
+
+def test_smoke_alone_among_chemicals_calls_the_fire_brigade_and_is_not_flooded(facility) -> None:
+    from robot_agent.decision.reasoners.planner_fire import SMOKE_WATCH_S
+    plant, inc = _smoke_scene(facility, (50.0, 31.5), "chemical_storage", None, (47.0, 32.0, 0.0))
+    r = run_response(plant, inc, PLANNER, 400)
+    assert [a for a, _ in actions(plant)] == []  # no foam on smoke alone
+    assert plant.notified("emergency_services") and plant.notified("operators")
+    assert r.outcome == "handed_over" and r.steps[-1].stamp - inc.opened_at >= SMOKE_WATCH_S
