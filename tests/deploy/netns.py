@@ -18,6 +18,7 @@ import subprocess
 import sys
 from pathlib import Path
 from types import TracebackType
+from typing import Self
 
 from tests.support.procs import REPO, stop
 
@@ -46,7 +47,7 @@ def unavailable() -> str | None:
 
 def _delete_stale() -> None:
     """Namespaces of earlier runs whose process is gone."""
-    out = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True, timeout=30).stdout
+    out = subprocess.run(["ip", "netns", "list"], check=False, capture_output=True, text=True, timeout=30).stdout
     for name in (line.split()[0] for line in out.splitlines() if line.startswith(PREFIX)):
         pid = name[len(PREFIX):].split("-", 1)[0]
         if pid.isdigit() and not Path(f"/proc/{pid}").exists():
@@ -68,7 +69,7 @@ class Lab:
         self._namespaces: list[str] = []
         self._procs: list[subprocess.Popen] = []
 
-    def __enter__(self) -> Lab:
+    def __enter__(self) -> Self:
         _delete_stale()
         try:
             self._add_namespace(self.switch)

@@ -3,7 +3,7 @@
     python -m tests.deploy.probe --out FILE [zenoh flags]
 
 Each line: {"t": monotonic seconds, "key", "type", "robot_id", "task_id", and for a RobotState
-"mode", "x", "y"}. The machine's monotonic clock is shared by every network namespace, so
+"mode", "x", "y" and the velocity it last commanded, "vx", "wz"}. The machine's monotonic clock is shared by every network namespace, so
 the test can line these up with the moments it cut and mended a link.
 """
 
@@ -44,7 +44,7 @@ def main() -> None:
             row = {"t": time.monotonic(), "key": str(sample.key_expr), "type": type(msg).__name__,
                    "robot_id": msg.robot_id, "task_id": msg.task_id}
             if isinstance(msg, RobotState):
-                row.update(mode=msg.mode, x=msg.pose.x, y=msg.pose.y)
+                row.update(mode=msg.mode, x=msg.pose.x, y=msg.pose.y, vx=msg.twist.vx, wz=msg.twist.wz)
             with lock:
                 out.write(json.dumps(row) + "\n")
                 out.flush()

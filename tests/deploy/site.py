@@ -36,10 +36,10 @@ def make_site(out: Path, *ids: str, args: tuple[str, ...] = ()) -> Path:
     return out
 
 
-def extra_cert(site: Path, name: str) -> None:
-    """A certificate from the site's CA for a name the site's access control does not know."""
-    subprocess.run(["bash", str(MAKE_CERTS), "-o", str(site / "certs"), name], check=True,
-                   capture_output=True, timeout=60)
+def make_certs(out: Path, *names: str) -> Path:
+    """deploy/certs/make_certs.sh into `out` (which reuses a CA there, or makes one)."""
+    subprocess.run(["bash", str(MAKE_CERTS), "-o", str(out), *names], check=True, capture_output=True, timeout=60)
+    return out
 
 
 @contextlib.contextmanager

@@ -16,8 +16,17 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from tests.deploy.site import (S, Inbox, client, extra_cert, make_site, replies, sent_through, site_router,
-                               wait_log)
+from tests.deploy.site import (
+    Inbox,
+    S,
+    client,
+    make_certs,
+    make_site,
+    replies,
+    sent_through,
+    site_router,
+    wait_log,
+)
 from tests.support.procs import free_port, wait_port
 
 pytestmark = pytest.mark.skipif(shutil.which("openssl") is None, reason="openssl not installed")
@@ -40,7 +49,7 @@ class Site:
 def site(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Site]:
     root = tmp_path_factory.mktemp("site")
     make_site(root, "g1_0", "g1_1", args=("--operator", "op_ada"))
-    extra_cert(root, "visitor")
+    make_certs(root / "certs", "visitor")  # signed by the site CA, unknown to its access control
     port = free_port()
     with site_router(root, f"tls/127.0.0.1:{port}", root / "router.log"):
         wait_port(port)

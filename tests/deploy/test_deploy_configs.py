@@ -140,7 +140,7 @@ def test_make_certs_issues_a_chain_with_subject_alt_names(tmp_path: Path) -> Non
     san = subprocess.run(["openssl", "x509", "-in", str(certs / "g1_1.pem"), "-noout", "-ext", "subjectAltName"],
                          check=True, capture_output=True, text=True).stdout
     assert "DNS:g1_1" in san
-    bad = subprocess.run(["bash", str(MAKE_CERTS), "-o", str(tmp_path), "no/slash"], capture_output=True)
+    bad = subprocess.run(["bash", str(MAKE_CERTS), "-o", str(tmp_path), "no/slash"], check=False, capture_output=True)
     assert bad.returncode != 0
 
 
@@ -192,8 +192,8 @@ def test_router_program_and_agent_flags_work_with_the_deploy_files(tmp_path: Pat
     with process("-m", "shared.router", "--zenoh-config", str(config)):
         wait_port(port)
         got: queue.Queue[bytes] = queue.Queue()
-        flags = dict(mode="client", connect=(f"tls/localhost:{port}",), config_file=str(CLIENT_JSON5),
-                     tls_root_ca=str(certs / "ca.pem"))
+        flags = {"mode": "client", "connect": (f"tls/localhost:{port}",), "config_file": str(CLIENT_JSON5),
+                 "tls_root_ca": str(certs / "ca.pem")}
         robot = TransportConfig(**flags, tls_cert=str(certs / "g1_0.pem"), tls_key=str(certs / "g1_0.key"))
         center = TransportConfig(**flags, tls_cert=str(certs / "control_center.pem"),
                                  tls_key=str(certs / "control_center.key"))

@@ -11,6 +11,7 @@ from __future__ import annotations
 import importlib.util
 import inspect
 import json
+import subprocess
 import sys
 from pathlib import Path
 from typing import Any
@@ -130,10 +131,8 @@ def test_the_shipped_router_config_is_the_scripts_output() -> None:
 
 
 def test_cli_writes_a_site_and_refuses_bad_names(tmp_path: Path) -> None:
-    import subprocess
-
     run = [sys.executable, str(MAKE_SITE), "--out", str(tmp_path / "site"), "--no-certs"]
-    ok = subprocess.run([*run, "--passwords", "g1_0"], capture_output=True, text=True, timeout=60)
+    ok = subprocess.run([*run, "--passwords", "g1_0"], check=False, capture_output=True, text=True, timeout=60)
     assert ok.returncode == 0, ok.stderr
     users = (tmp_path / "site" / "zenoh" / "users.txt").read_text().split()
     assert [u.split(":")[0] for u in users] == ["control_center", "plant", "g1_0"]
@@ -141,5 +140,5 @@ def test_cli_writes_a_site_and_refuses_bad_names(tmp_path: Path) -> None:
     subprocess.run([*run, "--passwords", "g1_0", "g1_1"], check=True, capture_output=True, timeout=60)
     assert (tmp_path / "site" / "passwords" / "g1_0.password").read_text() == password  # kept
     for bad in (["no/slash"], ["plant"], ["g1_0", "g1_0"], ["--site", "a b", "g1_0"]):
-        result = subprocess.run([*run, *bad], capture_output=True, text=True, timeout=60)
+        result = subprocess.run([*run, *bad], check=False, capture_output=True, text=True, timeout=60)
         assert result.returncode == 2 and "error" in result.stderr, bad

@@ -27,7 +27,7 @@ from typing import Any
 import pytest
 
 from tests.deploy.netns import Lab, unavailable
-from tests.deploy.site import S, extra_cert, identity_flags, make_site, wait_log
+from tests.deploy.site import S, identity_flags, make_certs, make_site, wait_log
 
 REASON = unavailable() or (None if shutil.which("openssl") else "openssl not installed")
 pytestmark = [pytest.mark.slow, pytest.mark.skipif(REASON is not None, reason=REASON or "")]
@@ -44,6 +44,8 @@ class Fleet:
     site: Path
     logs: Path
     procs: dict[str, subprocess.Popen] = field(default_factory=dict)
+    up_after: float = 0.0
+    """Seconds from starting the router to both robots patrolling."""
 
     @property
     def probe(self) -> list[dict[str, Any]]:
@@ -73,6 +75,12 @@ def wait_until(check: Callable[[], bool], timeout: float, what: str, fleet: Flee
     raise AssertionError(f"{what}: not within {timeout} s")
 
 
+def runs_newest_task(fleet: Fleet, robot: str, since: float) -> bool:
+    """Since `since`, the control center sent the robot a task and the robot reports running it."""
+    sent = [r for r in fleet.probe if r["type"] == "PatrolTask" and r["robot_id"] == robot and r["t"] >= since]
+    return bool(sent) and any(s["task_id"] == sent[-1]["task_id"] for s in fleet.states(robot, sent[-1]["t"]))
+
+
 def patrolling(fleet: Fleet, robot: str, since: float = 0.0) -> bool:
     """The robot reports a task from the control center and has moved under it since `since`."""
     states = [s for s in fleet.states(robot, since) if s["task_id"] and s["mode"] == "patrol"]
@@ -83,7 +91,6 @@ def patrolling(fleet: Fleet, robot: str, since: float = 0.0) -> bool:
 def fleet(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Fleet]:
     root = tmp_path_factory.mktemp("netns")
     site = make_site(root / "site", *ROBOTS, args=("-n", "10.77.0.1"))
-    extra_cert(site, "visitor")
     keys = root / "bms_keys.yaml"
     subprocess.run([sys.executable, "-m", "shared.signing", "keygen", "--out", str(keys), *ROBOTS], check=True,
                    capture_output=True, timeout=60)
@@ -93,6 +100,7 @@ def fleet(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Fleet]:
         for host, octet in (("router", 1), ("center", 2), ("plant", 3), ("g1_0", 10), ("g1_1", 11), ("intruder", 66)):
             lab.add_host(host, octet)
         f = Fleet(lab, site, logs)
+        started = time.monotonic()
         f.procs["router"] = lab.run("router", f.log("router"), "-m", "shared.router", "--zenoh-config",
                                     str(site / "zenoh" / "router.json5"), "--listen", ROUTER)
         assert wait_log(f.log("router"), "zenoh router listening", timeout=60.0), f.log("router").read_text()
@@ -113,6 +121,7 @@ def fleet(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Fleet]:
                                      "--state-dir", str(root / robot), "--bms-keys", str(own), *connect,
                                      *identity_flags(site, robot))
         wait_until(lambda: all(patrolling(f, r) for r in ROBOTS), STARTUP, "both robots patrolling", f)
+        f.up_after = time.monotonic() - started
         yield f
 
 
@@ -125,3 +134,95 @@ def test_the_fleet_patrols_across_hosts(fleet: Fleet) -> None:
     center = fleet.log("center").read_text()
     assert all(f"robot {r} joined" in center for r in ROBOTS)
     assert "refused" not in fleet.log("router").read_text()  # the real programs need nothing forbidden
+    print(f"fleet up: both robots patrolling {fleet.up_after:.1f} s after the router started")
+
+
+
+def test_an_intruder_on_the_network(fleet: Fleet, tmp_path: Path) -> None:
+    report = tmp_path / "intruder.json"
+    other_ca = make_certs(tmp_path / "other-ca", "g1_0")
+    started = time.monotonic()
+    attack = subprocess.run([*fleet.lab.prefix("intruder"), sys.executable, "-m", "tests.deploy.intruder",
+                             "--router", ROUTER, "--site-dir", str(fleet.site), "--other-ca", str(other_ca),
+                             "--out", str(report)], check=False, capture_output=True, text=True, timeout=120)
+    assert attack.returncode == 0, attack.stderr[-3000:]
+    found = json.loads(report.read_text())
+    # Without a certificate of the site's CA there is no session at all.
+    assert found["plain_tcp"] is False
+    assert found["tls_without_certificate"] is False
+    assert found["certificate_of_another_ca"] is False
+    # With g1_0's certificate: nothing published for others got through, and no fake BMS
+    # answered; the real BMS refused the request the intruder could not sign.
+    assert found["bms_replies"] == ["bad signature for sender g1_0"]
+    seen = [r for r in fleet.probe if r["t"] >= started]
+    assert not [r for r in seen if r["task_id"] in ("intruder", "intruder-task")]
+    assert fleet.states("g1_1", since=started)[-1]["task_id"] in {  # g1_1 went on with the center's task
+        r["task_id"] for r in fleet.probe if r["type"] == "PatrolTask" and r["robot_id"] == "g1_1"}
+    router = fleet.log("router")
+    for refused_link in ("peer sent no certificates", "invalid peer certificate"):  # zenoh's TLS warnings
+        assert refused_link in router.read_text()
+    for refused in (f"Put on {S}/robot/g1_1/state", f"Put on {S}/robot/g1_1/task", f"Put on {S}/alert/g1_1-1/ack",
+                    f"Declare Queryable on {S}/bms/request"):
+        assert wait_log(router, f"refused {refused} from cn=g1_0"), refused
+    audit = [json.loads(line) for line in (fleet.site.parent / "bms_audit.jsonl").read_text().splitlines()]
+    assert [(a["request_id"], a["authenticated"], a["ok"]) for a in audit if "intruder" in a["request_id"]] == [
+        ("g1_0-intruder-1", False, False)]
+
+
+PARTITION = 20.0
+"""Seconds g1_1's link stays cut."""
+ALERTS = 12
+
+
+def test_partition_buffers_alerts_and_delivers_each_once(fleet: Fleet) -> None:
+    state_dir = fleet.logs.parent / "alert_source"
+    state_dir.mkdir()
+    (state_dir / "next_seq").write_text("1001\n")  # ids g1_1-1001 ...: never the agent's own
+    status_file = fleet.logs / "alert_source.jsonl"
+    left_before = fleet.log("center").read_text().count("robot g1_1 left")
+    source = fleet.lab.run("g1_1", fleet.log("alert_source"), "-m", "tests.deploy.alert_source", "--robot", "g1_1",
+                           "--state-dir", str(state_dir), "--count", str(ALERTS), "--every", "2.5",
+                           "--status", str(status_file), "--connect", ROUTER, *identity_flags(fleet.site, "g1_1"))
+
+    def status() -> list[dict[str, Any]]:
+        return [json.loads(line) for line in status_file.read_text().splitlines()] if status_file.exists() else []
+
+    wait_until(lambda: any(s["raised"] >= 2 and s["pending"] == 0 for s in status()), 60.0,
+               "the first alerts receipted", fleet)
+    cut = time.monotonic()
+    fleet.lab.cut("g1_1")
+    try:
+        time.sleep(PARTITION)  # the fault itself, not a measurement
+    finally:
+        fleet.lab.mend("g1_1")
+    mended = time.monotonic()
+    wait_until(lambda: source.poll() is not None, 120.0, "every alert receipted", fleet)
+    assert source.returncode == 0, fleet.log("alert_source").read_text()[-3000:]
+    done = status()[-1]["t"]
+
+    # While cut off, g1_1 kept its alerts (the outbox grew) and g1_0 went on patrolling.
+    during = [s for s in status() if cut <= s["t"] <= mended]
+    assert max(s["pending"] for s in during) >= 4
+    assert patrolling(fleet, "g1_0", since=cut)
+    assert not fleet.states("g1_1", since=cut + 1.0) or min(s["t"] for s in fleet.states("g1_1", since=cut + 1.0)) > mended
+    # Every alert arrived, each exactly once in the control center's database.
+    with sqlite3.connect(fleet.logs.parent / "center.db") as db:
+        stored = [row[0] for row in db.execute("SELECT alert_id FROM alerts WHERE alert_id LIKE 'g1_1-1%'")]
+        arrivals = db.execute("SELECT COUNT(*) FROM receipts WHERE alert_id LIKE 'g1_1-1%'").fetchone()[0]
+    assert sorted(stored) == [f"g1_1-{1001 + i}" for i in range(ALERTS)]
+    # The control center saw g1_1 go and come back and gave it a new task, which g1_1 runs;
+    # nothing restarted. (Whether it then walks is the navigator's business, not the network's.)
+    wait_until(lambda: runs_newest_task(fleet, "g1_1", since=mended), 60.0, "g1_1 on a new task", fleet)
+    center = fleet.log("center").read_text()
+    assert center.count("robot g1_1 left") > left_before
+    assert center.rsplit("robot g1_1 left", 1)[1].count("robot g1_1 joined") >= 1
+    assert all(rc is None for rc in fleet.alive().values())
+    back = min(s["t"] for s in fleet.states("g1_1", since=mended))
+    # zenoh 1.10.2 may hand a reconnected client samples under another subscription's key for
+    # a few seconds (docs/RELIABILITY.md); the agent's typed subscribers count and drop them.
+    mislabelled = fleet.log("g1_1").read_text().count("dropped bad message")
+    figures = {"partition_s": PARTITION, "alerts": ALERTS, "stored": len(stored), "arrivals": arrivals,
+               "max_pending": max(s["pending"] for s in during), "mislabelled_dropped": mislabelled,
+               "state_back_after_s": round(back - mended, 2), "all_receipted_after_s": round(done - mended, 2)}
+    (fleet.logs / "partition.json").write_text(json.dumps(figures))
+    print("partition:", figures)
