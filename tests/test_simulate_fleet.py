@@ -138,9 +138,11 @@ def test_a_fire_in_the_plant_is_alerted_where_it_burns(tmp_path: Path) -> None:
     assert near[0]["time"] > fire.at and near[0]["severity"] > 0
 
 
-def _without_timings(report: dict) -> dict:
-    """The report less the reasoners' own wall-clock timings, the one part a seed does not fix."""
+def _seed_fixed(report: dict) -> dict:
+    """The report less the reasoners' own wall-clock timings, the one part a seed does not fix
+    (and the truth log's path, which names the run)."""
     out = json.loads(json.dumps(report))
+    out.pop("truth")
     for inc in out["incidents"]:
         for r in inc["responses"]:
             r.pop("reasoning_ms")
@@ -154,7 +156,7 @@ def test_a_fire_is_responded_to_and_the_same_seed_repeats_the_response(tmp_path:
     reports = []
     for name in ("first", "second"):
         report, truth = tmp_path / f"{name}.json", tmp_path / f"{name}.truth.jsonl"
-        proc, _ = _launch("--headless", "--robots", "2", "--scenario", "fire", "--duration", "75", "--sync",
+        proc, _ = _launch("--headless", "--robots", "3", "--scenario", "fire", "--duration", "60", "--sync",
                           "--seed", "1", "--report", str(report), "--truth", str(truth))
         out, _ = proc.communicate(timeout=900)
         assert proc.returncode == 0, out
@@ -171,4 +173,4 @@ def test_a_fire_is_responded_to_and_the_same_seed_repeats_the_response(tmp_path:
     events = [json.loads(line) for line in (tmp_path / "first.truth.jsonl").read_text().splitlines()]
     assert any(e["event"] == "isolated" and e["circuit"] == "circuit_conveyor" for e in events)  # it hit the fire
     assert first["messages"]["robot.trace"] >= len(fire["steps"])
-    assert _without_timings(reports[1]) == _without_timings(first)
+    assert _seed_fixed(reports[1]) == _seed_fixed(first)
