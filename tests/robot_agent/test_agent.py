@@ -8,6 +8,7 @@ import pytest
 
 from robot_agent.agent import Agent, parse_args
 from shared.facility import load_facility
+from shared.messages import Alert, ClockTick, Odometry, Pose2D, TraceStep, Twist2D
 from shared.transport import TransportConfig, open_session
 
 
@@ -55,3 +56,36 @@ def test_the_agent_builds_the_reasoner_it_was_given(tmp_path: Path) -> None:
                 assert agent.bms is None and not agent.responder.context.bms.request("status").ok  # no key: NoBms
             finally:
                 agent.close()
+
+
+def _tick(agent: Agent, t: float, xy: tuple[float, float], n: int) -> None:
+    """One agent step at fleet time t with the robot standing at xy (no simulator: the odometry is ours)."""
+    agent._inbox.put("odom", Odometry(robot_id="g1_0", stamp=t, pose=Pose2D(x=xy[0], y=xy[1], yaw=0.0),
+                                      twist=Twist2D()))
+    agent.step(ClockTick(tick=n, stamp=t))
+
+
+def test_a_zone_another_robot_claimed_for_a_fire_is_left_and_kept_off_the_map(tmp_path: Path) -> None:
+    facility = load_facility("default")
+    floor = next(z for z in facility.zones if z.id == "production_floor")
+    config, _ = parse_args(["--id", "g1_0", "--no-perception", "--state-dir", str(tmp_path), "--sync"])
+    with open_session(TransportConfig()) as session:
+        agent = Agent(config, facility, session)
+        try:
+            agent.fire_zones.hear(Alert(alert_id="g1_1-1", robot_id="g1_1", stamp=1.0, hazard="fire",
+                                        position=(27.0, 12.5, 0.5)))
+            _tick(agent, 1.0, (20.0, 20.0), 20)  # stamped at this very tick: not taken in yet
+            assert agent._exit is None
+            _tick(agent, 1.05, (20.0, 20.0), 21)
+            exit_goal = agent._exit.goal
+            assert not floor.contains(*exit_goal) and agent.locomotion.last.vx > 0  # on its way out
+            assert exit_goal[1] >= 25.0 + 1.0 - 0.1  # the nearest way out: into the pipe rack aisle, 1 m clear
+            _tick(agent, 1.1, (20.0, 28.5), 22)  # outside: the floor is off the planners' map
+            grid = agent.layer.static
+            assert agent._exit is None and agent.layer.inflated[grid.world_to_cell(20.0, 20.0)]
+            agent.fire_zones.hear(TraceStep(robot_id="g1_1", response_id="g1_1-1", step=9, stamp=30.0,
+                                            reasoner="planner", observation="resolved", done=True))
+            _tick(agent, 30.05, (20.0, 28.5), 601)
+            assert not agent.layer.inflated[grid.world_to_cell(20.0, 20.0)]  # its response ended: reopened
+        finally:
+            agent.close()
