@@ -1,7 +1,8 @@
 """Alerts that are never lost: ingest, receipts, incidents, escalation, webhooks, acknowledgement.
 
 Zenoh callbacks only enqueue `Alert`s; the control center's loop calls `AlertService.step(now)`
-each tick, which drains the queue in arrival order. Each alert is stored (idempotently, on its
+each tick, which drains them sorted by robot and stamp (`control_center.inbox`: under sync an
+alert stamped at the tick being handled waits for the next, so a run repeats from its seed). Each alert is stored (idempotently, on its
 `alert_id`) before its `AlertReceipt` goes out, and a receipt goes out every time the alert
 arrives, so a robot whose receipt was lost gets another on its next re-send. Alerts of one
 hazard within `group_distance` metres and `group_window` seconds of an open incident are filed
@@ -33,6 +34,7 @@ from typing import Any
 
 import zenoh
 
+from control_center.inbox import Inbox
 from control_center.store import AckRow, AlertRow, AlertStore, IncidentRow
 from control_center.timeline import TimelineEntry, incident_timeline
 from shared.codec import WireError
@@ -249,7 +251,9 @@ class AlertService:
         self.group_distance, self.group_window, self.escalate_after = group_distance, group_window, escalate_after
         self.realtime, self.webhook = realtime, webhook
         self.drops = DropCounter()
-        self._queue: queue.SimpleQueue[Alert] = queue.SimpleQueue()
+        self._inbox: Inbox[Alert] = Inbox(lockstep=not realtime)
+        """Under sync an alert stamped at this tick waits for the next: the robot raised it during
+        the tick we are handling, so whether it arrived yet is a race."""
         self._lock = threading.RLock()
         self._now = 0.0
         self._version = 0
@@ -274,7 +278,7 @@ class AlertService:
         if Keys.last_chunk(key) != alert.alert_id:
             self.drops.drop(key, WireError(f"alert_id {alert.alert_id!r} does not match the key"))
             return
-        self._queue.put(alert)
+        self._inbox.put(alert)
 
     def _on_ack_query(self, query: zenoh.Query) -> None:
         try:
@@ -307,11 +311,7 @@ class AlertService:
         """
         with self._lock:
             self._now = now
-            while True:
-                try:
-                    alert = self._queue.get_nowait()
-                except queue.Empty:
-                    break
+            for alert in self._inbox.drain(now):
                 self.ingest(alert, now)
             self.escalate(now)
             filed, self._filed = self._filed, []

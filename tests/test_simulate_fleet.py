@@ -62,7 +62,7 @@ def test_sync_run_patrols_without_collisions_and_repeats_exactly(tmp_path: Path)
     assert first["bad_messages"] == 0
     assert first["messages"]["robot.state"] > 0 and first["messages"]["robot.task"] >= 2
     second = _run(tmp_path, "second")
-    assert second == first
+    assert _seed_fixed(second) == _seed_fixed(first)
 
 
 def _wait_for_line(proc: subprocess.Popen, text: str, timeout: float = 60) -> list[str]:
@@ -142,7 +142,7 @@ def _seed_fixed(report: dict) -> dict:
     """The report less the reasoners' own wall-clock timings, the one part a seed does not fix
     (and the truth log's path, which names the run)."""
     out = json.loads(json.dumps(report))
-    out.pop("truth")
+    out.pop("truth", None)
     for inc in out["incidents"]:
         for r in inc["responses"]:
             r.pop("reasoning_ms")
