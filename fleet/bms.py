@@ -41,6 +41,7 @@ from shared.messages import (
     ValveState,
 )
 from shared.signing import canonical, verify
+from shared.transport import declare_publisher
 
 log = logging.getLogger("fleet.bms")
 
@@ -301,7 +302,7 @@ class BmsNode:
         self.bms = bms
         self._key = keys.bms_request
         self._queryable = session.declare_queryable(keys.bms_request, self._on_query)
-        self._state = session.declare_publisher(keys.bms_state)
+        self._state = declare_publisher(session, keys.bms_state)
 
     def _on_query(self, query: zenoh.Query) -> None:
         payload = query.payload.to_bytes() if query.payload is not None else b""

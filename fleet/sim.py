@@ -62,6 +62,8 @@ from shared.transport import (
     DropCounter,
     TransportConfig,
     add_transport_args,
+    declare_publisher,
+    declare_sensor_publisher,
     open_session,
     wait_matched,
     transport_from_args,
@@ -381,16 +383,14 @@ class SimNode:
         self.keys = keys
         self.drops = DropCounter()
         self.published = 0
-        block = zenoh.CongestionControl.BLOCK
-        sensor_cc = block if lossless else zenoh.CongestionControl.DROP
         kinds = ("odom", "rgbd", "thermal") if sim.thermal is not None else ("odom", "rgbd")
         self._pubs = {
-            (rid, kind): session.declare_publisher(keys.sensor(rid, kind), congestion_control=sensor_cc)
+            (rid, kind): declare_sensor_publisher(session, keys.sensor(rid, kind), lossless=lossless)
             for rid in sim.robot_ids for kind in kinds
         }
-        self._clock = session.declare_publisher(keys.clock, congestion_control=block)
+        self._clock = declare_publisher(session, keys.clock)
         self._last_clock = b""
-        self._status = session.declare_publisher(keys.sim_status, congestion_control=block)
+        self._status = declare_publisher(session, keys.sim_status)
 
         def on_cmd(key: str, cmd: VelocityCommand) -> None:
             if keys.robot_of(key) != cmd.robot_id:

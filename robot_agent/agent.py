@@ -61,7 +61,7 @@ from shared.messages import (
 from shared.codec import encode
 from shared.signing import KeyFileError, key_of
 from shared.transport import (
-    DropCounter, add_transport_args, open_session, put, transport_from_args, typed_handler, wait_matched,
+    DropCounter, add_transport_args, declare_publisher, open_session, put, transport_from_args, typed_handler, wait_matched,
 )
 
 log = logging.getLogger("robot_agent")
@@ -303,7 +303,7 @@ class Agent:
                 TraceStep, lambda k, m: self.fire_zones.hear(m) if keys.robot_of(k) == m.robot_id else None,
                 self.drops)),
         ]
-        self._state_pub = session.declare_publisher(keys.state(rid))
+        self._state_pub = declare_publisher(session, keys.state(rid))
         self._token = session.liveliness().declare_token(keys.alive(rid))
 
     def wait_listeners(self, timeout: float) -> bool:

@@ -42,6 +42,7 @@ from robot_agent.perception.pipeline import Sighting
 from shared.codec import encode
 from shared.keys import Keys
 from shared.messages import ThermalFrame
+from shared.transport import declare_publisher
 
 log = logging.getLogger(__name__)
 
@@ -96,7 +97,7 @@ class Responder:
         self.open: list[_Open] = []
         self.waiting: list[Incident] = []
         """Fire incidents waiting for their zone's owner (or for the next tick)."""
-        self._trace_pub = session.declare_publisher(keys.trace(robot_id))
+        self._trace_pub = declare_publisher(session, keys.trace(robot_id))
 
     @property
     def percepts(self) -> Percepts:

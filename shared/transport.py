@@ -158,9 +158,31 @@ def typed_handler(
     return on_sample
 
 
+BLOCK = zenoh.CongestionControl.BLOCK
+SENSOR_PRIORITY = zenoh.Priority.DATA_LOW
+"""Camera and odometry frames go below every other message, so a frame queued behind a slow
+link never holds up a command, an alert or a tick (each priority has its own queue)."""
+
+
 def put(session: zenoh.Session, key: str, msg: Any) -> None:
-    """Encode and publish a message."""
-    session.put(key, encode(msg))
+    """Encode and publish a message; under congestion it waits, it is never dropped.
+
+    zenoh drops a message with its default congestion control when a link's queue is full,
+    and a lost command, alert or TickDone changes what happens next (docs/PROTOCOL.md, QoS).
+    """
+    session.put(key, encode(msg), congestion_control=BLOCK)
+
+
+def declare_publisher(session: zenoh.Session, key: str) -> zenoh.Publisher:
+    """A publisher of events, commands or state: it waits under congestion, as `put` does."""
+    return session.declare_publisher(key, congestion_control=BLOCK)
+
+
+def declare_sensor_publisher(session: zenoh.Session, key: str, *, lossless: bool) -> zenoh.Publisher:
+    """A sensor stream: lowest priority; dropped under congestion unless `lossless` (a sync run
+    must see every frame to repeat, a real-time one would rather have the next frame)."""
+    return session.declare_publisher(key, priority=SENSOR_PRIORITY,
+                                     congestion_control=BLOCK if lossless else zenoh.CongestionControl.DROP)
 
 
 def wait_matched(publishers: list[zenoh.Publisher], timeout: float) -> bool:

@@ -29,7 +29,7 @@ import zenoh
 from shared.codec import WireError, decode, encode
 from shared.keys import Keys
 from shared.messages import Alert, AlertAck, AlertReceipt
-from shared.transport import DropCounter, typed_handler
+from shared.transport import BLOCK, DropCounter, typed_handler
 
 log = logging.getLogger(__name__)
 
@@ -180,7 +180,7 @@ class AlertSender:
 
     def _send(self, pending: _Pending, now: float) -> None:
         try:
-            self.session.put(self.keys.alert(pending.alert.alert_id), pending.payload)
+            self.session.put(self.keys.alert(pending.alert.alert_id), pending.payload, congestion_control=BLOCK)
         except zenoh.ZError as exc:
             log.warning("alert %s not sent: %s", pending.alert.alert_id, exc)
         if pending.sends:

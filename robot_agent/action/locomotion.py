@@ -10,6 +10,7 @@ from shared.g1 import G1_MAX_LATERAL_SPEED, G1_MAX_YAW_RATE, G1_PATROL_SPEED
 from shared.codec import encode
 from shared.keys import Keys
 from shared.messages import Twist2D, VelocityCommand
+from shared.transport import declare_publisher
 
 
 class Locomotion(Protocol):
@@ -24,7 +25,7 @@ class VelocityLocomotion:
     or Unitree's locomotion service on hardware) tracks velocity commands sent over Zenoh."""
 
     def __init__(self, session: zenoh.Session, keys: Keys, robot_id: str) -> None:
-        self._publisher = session.declare_publisher(keys.cmd_vel(robot_id))
+        self._publisher = declare_publisher(session, keys.cmd_vel(robot_id))
         self._robot_id = robot_id
         self.last = Twist2D()
 

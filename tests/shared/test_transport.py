@@ -5,10 +5,14 @@ from __future__ import annotations
 import queue
 import time
 
-from shared.codec import encode
+import zenoh
+
+from shared.codec import decode, encode
 from shared.keys import Keys
 from shared.messages import Odometry, Twist2D, VelocityCommand
-from shared.transport import DropCounter, TransportConfig, open_session, typed_handler, wait_matched
+from shared.transport import (
+    DropCounter, TransportConfig, declare_sensor_publisher, open_session, put, typed_handler, wait_matched,
+)
 from tests.support.procs import process, router
 
 
@@ -40,3 +44,51 @@ def test_processes_exchange_messages_through_the_router() -> None:
     assert [o.stamp for o in echoed] == [i / 10 for i in range(20, 0, -1)]
     assert echoed[0].pose.x == 0.2
     assert drops.count == 1
+
+
+
+def _congest(lossless: bool) -> tuple[list[bytes], list[float]]:
+    """400 camera frames and 100 alerts, one alert after every 4th frame, to a subscriber too
+    slow for the frames; returns the frames and the alerts' stamps it got."""
+    keys = Keys()
+    frames: list[bytes] = []
+    events: list[float] = []
+
+    def slow(sample: zenoh.Sample) -> None:
+        if "/alert/" in str(sample.key_expr):
+            events.append(decode(sample.payload.to_bytes()).stamp)
+        else:
+            frames.append(b"")
+        time.sleep(0.002)  # the link backs up behind this callback
+
+    frame = bytes(300_000)
+    with router() as ep, \
+            open_session(TransportConfig(mode="client", connect=(ep,))) as sub_session, \
+            open_session(TransportConfig(mode="client", connect=(ep,))) as pub_session:
+        sub = sub_session.declare_subscriber(f"{keys.prefix}/**", slow)
+        camera = declare_sensor_publisher(pub_session, keys.sensor("g1_0", "rgbd"), lossless=lossless)
+        assert wait_matched([camera], timeout=30)
+        for i in range(400):
+            camera.put(frame)
+            if i % 4 == 0:
+                put(pub_session, keys.alert(f"g1_0-{i}"), VelocityCommand(robot_id="g1_0", stamp=float(i),
+                                                                         twist=Twist2D()))
+        deadline = time.monotonic() + 120
+        while len(events) < 100 and time.monotonic() < deadline:
+            time.sleep(0.1)
+        while lossless and len(frames) < 400 and time.monotonic() < deadline:
+            time.sleep(0.1)
+        sub.undeclare()
+    return frames, events
+
+
+def test_a_congested_real_time_link_drops_camera_frames_never_an_event() -> None:
+    frames, events = _congest(lossless=False)
+    assert events == [float(i) for i in range(0, 400, 4)]  # every one, in order
+    assert len(frames) < 400  # the link was congested: frames were dropped
+
+
+def test_a_congested_sync_link_loses_nothing() -> None:
+    frames, events = _congest(lossless=True)
+    assert events == [float(i) for i in range(0, 400, 4)]
+    assert len(frames) == 400
