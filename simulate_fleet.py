@@ -69,6 +69,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--sync", action="store_true",
                    help="lock-step simulation: reproducible from the seed, as fast as the machine allows")
     p.add_argument("--report", type=Path, default=None, metavar="PATH.json")
+    p.add_argument("--db", type=Path, default=None, metavar="PATH.db",
+                   help="keep the control center's SQLite file here (a new file); default: a fresh "
+                        "one in the run's temporary folder")
     p.add_argument("--locomotion", choices=LOCOMOTION, default="kinematic")
     p.add_argument("--reasoner", choices=REASONERS, default="planner", help="every robot's reasoner")
     p.add_argument("--truth", type=Path, default=None, metavar="PATH.jsonl",
@@ -97,6 +100,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error(f"--actuator-fault-rate must be 0..1, got {args.actuator_fault_rate}")
     if args.truth is not None and not args.truth.resolve().parent.is_dir():
         p.error(f"--truth {args.truth}: no such folder")
+    if args.db is not None and (args.db.exists() or not args.db.resolve().parent.is_dir()):
+        # The run's robots start with fresh outboxes, so their alert ids repeat from run to run:
+        # an old database would take every new alert for a copy of an old one.
+        p.error(f"--db {args.db}: " + ("already exists; a run needs a new database" if args.db.exists()
+                                       else "no such folder"))
     if args.robots > len(facility.docks):
         p.error(f"--robots {args.robots}: facility {facility.name!r} has {len(facility.docks)} docks")
     return args
@@ -144,7 +152,8 @@ def bms_audit_path(args: argparse.Namespace, run_dir: Path) -> Path:
 def children(args: argparse.Namespace, endpoint: str, run_dir: Path, personnel: Path | None) -> list[Child]:
     common = ["--mode", "client", "--connect", endpoint, "--site", args.site]
     sync = ["--sync"] if args.sync else []
-    center = ["-m", "control_center", "run", *common, "--facility", args.facility,
+    db = args.db.resolve() if args.db else run_dir / "safeguard.db"
+    center = ["-m", "control_center", "run", *common, "--facility", args.facility, "--db", str(db),
               "--ui-port", str(args.ui_port), "--seed", str(args.seed), *sync]
     if args.headless:
         center.append("--headless")

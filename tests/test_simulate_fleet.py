@@ -41,10 +41,12 @@ def _launch(*args: str) -> tuple[subprocess.Popen, str]:
 
 def _run(tmp_path: Path, name: str) -> dict:
     report = tmp_path / f"{name}.json"
+    db = tmp_path / f"{name}.db"
     proc, ep = _launch("--headless", "--robots", "2", "--duration", "60", "--sync", "--seed", "1",
-                       "--report", str(report))
+                       "--report", str(report), "--db", str(db))
     out, _ = proc.communicate(timeout=600)
     assert proc.returncode == 0, out
+    assert db.exists()  # the control center's own database, one per run
     assert f"zenoh router: {ep}" in out
     assert _processes_mentioning(ep) == []  # no process left behind
     return json.loads(report.read_text())
@@ -112,7 +114,9 @@ def test_bad_flags_are_refused_with_a_clear_error() -> None:
     for args, message in ((["--robots", "0"], "--robots must be between"),
                           (["--facility", "nowhere"], "no facility named"),
                           (["--robots", "9"], "has 6 docks"),
-                          (["--listen", "nonsense"], "must look like tcp/HOST:PORT")):
+                          (["--listen", "nonsense"], "must look like tcp/HOST:PORT"),
+                          (["--db", "README.md"], "already exists; a run needs a new database"),
+                          (["--db", "nowhere/x.db"], "no such folder")):
         done = subprocess.run([sys.executable, "simulate_fleet.py", *args], cwd=REPO,
                               capture_output=True, text=True, timeout=60)
         assert done.returncode == 2 and message in done.stderr, (args, done.stderr)
