@@ -24,6 +24,8 @@ class CommandConfig:
     promote_at: float = 0.7
     """Grow when mean tracking (0..1, both tracking terms) over finished episodes exceeds this."""
     demote_at: float = 0.3
+    max_fall_rate: float = 0.3
+    """Grow only while at most this share of the finished episodes ended in a fall."""
 
 
 class CommandCurriculum:
@@ -43,9 +45,15 @@ class CommandCurriculum:
         cmd[rng.random(n) < self.cfg.standing_fraction] = 0.0
         return cmd
 
-    def update(self, tracking: float) -> float:
-        """Move the level given the mean tracking score in [0, 1]; returns the new level."""
-        if tracking > self.cfg.promote_at:
+    @property
+    def progress(self) -> float:
+        """0 at the start level, 1 at the full ranges."""
+        return (self.level - self.cfg.start_level) / max(1.0 - self.cfg.start_level, 1e-9)
+
+    def update(self, tracking: float, fall_rate: float = 0.0) -> float:
+        """Move the level given the mean tracking score in [0, 1] and the share of episodes that
+        fell; returns the new level."""
+        if tracking > self.cfg.promote_at and fall_rate <= self.cfg.max_fall_rate:
             self.level = min(1.0, self.level + self.cfg.step)
         elif tracking < self.cfg.demote_at:
             self.level = max(self.cfg.start_level, self.level - self.cfg.step)

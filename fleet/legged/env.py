@@ -225,7 +225,8 @@ class G1LeggedEnv:
         if cfg.pushes.enabled:
             start = (t >= self.next_push) & (self.push_left == 0)
             for i in np.flatnonzero(start):
-                self.push_force[i] = randomization.sample_push(cfg.pushes, self.rng)
+                scale = self.curriculum.progress if cfg.pushes.with_curriculum else 1.0
+                self.push_force[i] = randomization.sample_push(cfg.pushes, self.rng) * scale
                 self.push_left[i] = max(1, int(round(cfg.pushes.duration / lp.CONTROL_DT)))
                 self.next_push[i] = t[i] + self.rng.uniform(*cfg.pushes.interval)
         for i, d in enumerate(self.datas):

@@ -73,7 +73,7 @@ class _Metrics:
 def _run_ours(policy: MlpPolicy, n: int, command, cfg: EvalConfig, push: float | None, seed: int) -> _Metrics:
     total = cfg.settle + cfg.duration
     pushes = PushConfig(enabled=push is not None, force=(push or 0.0, push or 0.0), duration=cfg.push_duration,
-                        interval=(cfg.push_interval, cfg.push_interval))
+                        interval=(cfg.push_interval, cfg.push_interval), with_curriculum=False)
     env = G1LeggedEnv(EnvConfig(num_envs=n, episode_length_s=total + 1.0,
                                 randomization=RandomizationConfig(enabled=False), pushes=pushes,
                                 commands=CommandConfig(resample_time=1e9), init_joint_noise=0.0), seed=seed)

@@ -31,6 +31,9 @@ class PushConfig:
     """s a push lasts."""
     interval: tuple[float, float] = (3.0, 6.0)
     """s between push starts."""
+    with_curriculum: bool = True
+    """Scale the force by the command curriculum's progress (none at its first level, the full
+    range at its last): a policy that cannot stand yet learns nothing from being knocked over."""
 
 
 @dataclass(frozen=True)

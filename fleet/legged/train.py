@@ -195,7 +195,7 @@ def train(cfg: TrainConfig, progress: bool = True) -> dict:
         if ep:
             tracking = (ep["reward/track_lin_vel_xy"] / env.env.cfg.reward_scales["track_lin_vel_xy"]
                         + ep["reward/track_ang_vel_z"] / env.env.cfg.reward_scales["track_ang_vel_z"]) / 2
-            env.env.curriculum.update(tracking)
+            env.env.curriculum.update(tracking, ep["fell"])
             ep["total"] = sum(v for k, v in ep.items() if k.startswith("reward/"))
         row = {"iteration": it + 1, "step_reward": env.step_reward_sum / max(env.steps, 1),
                "curriculum_level": env.env.curriculum.level, "wall_s": time.time() - t0,

@@ -80,11 +80,25 @@ def test_env_applies_randomization_to_its_models() -> None:
 
 
 def test_pushes_act_on_the_pelvis() -> None:
-    env = G1LeggedEnv(EnvConfig(num_envs=1, pushes=PushConfig(force=(100.0, 100.0), interval=(0.02, 0.02))), seed=0)
+    env = G1LeggedEnv(EnvConfig(num_envs=1, pushes=PushConfig(force=(100.0, 100.0), interval=(0.02, 0.02),
+                                                               with_curriculum=False)), seed=0)
     env.reset()
     env.step(np.zeros((1, 12)))
     env.step(np.zeros((1, 12)))
     assert np.isclose(np.linalg.norm(env.datas[0].xfrc_applied[env._pelvis, :2]), 100.0)
+
+
+def test_pushes_grow_with_the_command_curriculum() -> None:
+    forces = []
+    for level in (0.3, 0.65, 1.0):  # the first level, half way, the full ranges
+        env = G1LeggedEnv(EnvConfig(num_envs=1, pushes=PushConfig(force=(100.0, 100.0), interval=(0.02, 0.02))),
+                          seed=0)
+        env.curriculum.level = level
+        env.reset()
+        env.step(np.zeros((1, 12)))
+        env.step(np.zeros((1, 12)))
+        forces.append(float(np.linalg.norm(env.datas[0].xfrc_applied[env._pelvis, :2])))
+    np.testing.assert_allclose(forces, [0.0, 50.0, 100.0])
 
 
 def test_curriculum_grows_and_shrinks_within_bounds() -> None:
@@ -95,6 +109,8 @@ def test_curriculum_grows_and_shrinks_within_bounds() -> None:
         cur.update(0.9)
     assert cur.level == 1.0
     cur.update(0.1)
+    assert np.isclose(cur.level, 0.8)
+    cur.update(0.9, fall_rate=0.5)  # tracks well, but falls too often to grow
     assert np.isclose(cur.level, 0.8)
     zero = CommandCurriculum(CommandConfig(standing_fraction=1.0)).sample(np.random.default_rng(0), 5)
     assert np.all(zero == 0)
