@@ -1,7 +1,7 @@
 """`python -m control_center [run] ...`: the control center and its web map.
 
-`run` is the default subcommand; operator subcommands (alerts, ack, ...) join it as further
-subparsers.
+`run` is the default subcommand; operator subcommands (alerts, ack, resolve) join it as
+further subparsers.
 """
 
 from __future__ import annotations
@@ -20,7 +20,8 @@ from pathlib import Path
 import zenoh
 
 from control_center.alerts import (
-    ESCALATE_AFTER, GROUP_DISTANCE, GROUP_WINDOW, AlertService, check_ack_request, request_ack,
+    ESCALATE_AFTER, GROUP_DISTANCE, GROUP_WINDOW, AckResult, AlertService, check_ack_request,
+    check_resolve_request, request_ack, request_resolve,
 )
 from control_center.center import CenterConfig, ControlCenter, with_default_listen
 from control_center.dispatch import DISPATCH_HOLD
@@ -33,7 +34,7 @@ from shared.messages import NOTIFY_CHANNELS
 from shared.transport import add_transport_args, open_session, transport_from_args
 
 DEFAULT_CENTER = "tcp/127.0.0.1:7447"
-"""Where `ack` looks for a running control center when given no --connect."""
+"""Where `ack` and `resolve` look for a running control center when given no --connect."""
 
 
 def build_parser() -> tuple[argparse.ArgumentParser, frozenset[str]]:
@@ -82,16 +83,18 @@ def build_parser() -> tuple[argparse.ArgumentParser, frozenset[str]]:
     alerts.add_argument("--json", action="store_true", help="one JSON array instead of a table")
     alerts.set_defaults(func=cmd_alerts)
 
-    ack = sub.add_parser("ack", help="acknowledge an alert")
-    ack.add_argument("alert_id")
-    ack.add_argument("--operator", required=True, help="who acknowledges")
-    ack.add_argument("--note", default="", help="what to record with it")
-    ack.add_argument("--db", default=DEFAULT_DB, metavar="PATH",
-                     help="written directly when no control center answers")
-    ack.add_argument("--site", default=DEFAULT_SITE)
-    ack.add_argument("--timeout", type=float, default=2.0, help="seconds to wait for a control center")
-    add_transport_args(ack, default_mode="peer")
-    ack.set_defaults(func=cmd_ack)
+    for name, target, help_text, func in (("ack", "alert_id", "acknowledge an alert", cmd_ack),
+                                          ("resolve", "incident_id", "resolve an incident", cmd_resolve)):
+        op = sub.add_parser(name, help=help_text)
+        op.add_argument(target)
+        op.add_argument("--operator", required=True, help="who does it")
+        op.add_argument("--note", default="", help="what to record with it")
+        op.add_argument("--db", default=DEFAULT_DB, metavar="PATH",
+                        help="written directly when no control center answers")
+        op.add_argument("--site", default=DEFAULT_SITE)
+        op.add_argument("--timeout", type=float, default=2.0, help="seconds to wait for a control center")
+        add_transport_args(op, default_mode="peer")
+        op.set_defaults(func=func)
     return parser, frozenset(sub.choices)
 
 
@@ -152,41 +155,56 @@ def _when(stamp: float) -> str:
 
 def cmd_ack(args: argparse.Namespace) -> int:
     """Acknowledge through a running control center, else straight into the database."""
-    problem = check_ack_request(args.alert_id, args.operator, args.note)
+    return _operator_command(args, "ack", args.alert_id, check_ack_request, request_ack,
+                             lambda svc: svc.acknowledge(args.alert_id, args.operator, args.note,
+                                                         source="cli-offline"))
+
+
+def cmd_resolve(args: argparse.Namespace) -> int:
+    """Resolve an incident through a running control center, else straight into the database."""
+    return _operator_command(args, "resolve", args.incident_id, check_resolve_request, request_resolve,
+                             lambda svc: svc.resolve(args.incident_id, args.operator, args.note,
+                                                     source="cli-offline"))
+
+
+def _operator_command(args: argparse.Namespace, name: str, target: str, check: Callable[[str, str, str], str | None],
+                      request: Callable[..., dict[str, object] | None],
+                      offline: Callable[[AlertService], AckResult]) -> int:
+    """Ask a running control center to act for an operator; with none, act on the database."""
+    problem = check(target, args.operator, args.note)
     if problem:
-        print(f"ack: {problem}", file=sys.stderr)
+        print(f"{name}: {problem}", file=sys.stderr)
         return 2
     try:
         keys = Keys(args.site)
         transport = transport_from_args(args)
     except (ValueError, OSError) as exc:
-        print(f"ack: {exc}", file=sys.stderr)
+        print(f"{name}: {exc}", file=sys.stderr)
         return 2
     if not transport.connect and not transport.config_file:
         transport = dataclasses.replace(transport, connect=(DEFAULT_CENTER,))
     answer = None
     try:
         with open_session(transport) as session:
-            answer = request_ack(session, keys, args.alert_id, args.operator, args.note, timeout=args.timeout)
+            answer = request(session, keys, target, args.operator, args.note, timeout=args.timeout)
     except zenoh.ZError as exc:
-        print(f"ack: no zenoh network ({exc})", file=sys.stderr)
+        print(f"{name}: no zenoh network ({exc})", file=sys.stderr)
     if answer is not None:
-        print(f"ack: control center: {answer.get('message', '')}")
+        print(f"{name}: control center: {answer.get('message', '')}")
         return 0 if answer.get("ok") else 1
     if not Path(args.db).exists():
-        print(f"ack: no control center answered and there is no database at {args.db}", file=sys.stderr)
+        print(f"{name}: no control center answered and there is no database at {args.db}", file=sys.stderr)
         return 1
     try:
         with AlertStore(args.db) as store:
-            result = AlertService(store, keys, session=None).acknowledge(
-                args.alert_id, args.operator, args.note, source="cli-offline")
+            result = offline(AlertService(store, keys, session=None))
     except StoreError as exc:
-        print(f"ack: {exc}", file=sys.stderr)
+        print(f"{name}: {exc}", file=sys.stderr)
         return 2
     if not result.ok:
-        print(f"ack: {result.message}", file=sys.stderr)
+        print(f"{name}: {result.message}", file=sys.stderr)
         return 1
-    print(f"ack: no control center answered; wrote to {args.db} directly (robots learn of it only "
+    print(f"{name}: no control center answered; wrote to {args.db} directly (robots learn of it only "
           f"from a running control center): {result.message}")
     return 0
 

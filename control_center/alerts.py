@@ -1,9 +1,11 @@
 """Alerts that are never lost: ingest, receipts, incidents, escalation, webhooks, acknowledgement.
 
-Zenoh callbacks only enqueue `Alert`s; the control center's loop calls `AlertService.step(now)`
-each tick, which drains them sorted by robot and stamp (`control_center.inbox`: under sync an
-alert stamped at the tick being handled waits for the next, so a run repeats from its seed). Each alert is stored (idempotently, on its
-`alert_id`) before its `AlertReceipt` goes out, and a receipt goes out every time the alert
+Zenoh callbacks only enqueue `Alert`s. In real time an ingest thread takes each in as it
+arrives (an operator waits for it; the next 10 Hz tick would add up to 100 ms); under sync the
+control center's loop drains them in `AlertService.step(now)`, sorted by robot and stamp
+(`control_center.inbox`: an alert stamped at the tick being handled waits for the next, so a
+run repeats from its seed). Each alert is stored (idempotently, on its `alert_id`) before its
+`AlertReceipt` goes out, and a receipt goes out every time the alert
 arrives, so a robot whose receipt was lost gets another on its next re-send. Alerts of one
 hazard within `group_distance` metres and `group_window` seconds of an open incident are filed
 under it; otherwise they open a new one. Every change of an incident is published as an
@@ -11,9 +13,10 @@ under it; otherwise they open a new one. Every change of an incident is publishe
 "escalated": its priority rises and, with a webhook configured, a signed POST goes out from a
 background thread (bounded queue, retries), never from the tick.
 
-Acknowledgements come from the web map, from `python -m control_center ack` over the
-`safeguard/{site}/control_center/ack` queryable, or (no control center running) straight into
-the database; `acknowledge` is thread-safe.
+Acknowledgements and resolutions come from the web map, from `python -m control_center ack` /
+`resolve` over the `safeguard/{site}/control_center/ack` and `.../resolve` queryables, or (no
+control center running) straight into the database; `acknowledge` and `resolve` are
+thread-safe. Whatever changes what the map shows calls the `on_change` callback at once.
 """
 
 from __future__ import annotations
@@ -64,6 +67,11 @@ def ack_key(keys: Keys) -> str:
     return f"{keys.prefix}/control_center/ack"
 
 
+def resolve_key(keys: Keys) -> str:
+    """The control center's queryable that resolves incidents."""
+    return f"{keys.prefix}/control_center/resolve"
+
+
 def base_priority(severity: float) -> int:
     """1 (low) .. 3 (high) from a severity in 0..1; escalation adds 1."""
     return 1 + (severity >= 0.4) + (severity >= 0.7)
@@ -82,8 +90,17 @@ def check_operator(operator: str) -> str | None:
 
 def check_ack_request(alert_id: str, operator: str, note: str) -> str | None:
     """Why an acknowledgement request is malformed, or None."""
-    if not isinstance(alert_id, str) or not ID_PATTERN.match(alert_id):
-        return f"alert id {alert_id!r} must match {ID_PATTERN.pattern}"
+    return _check_operator_request("alert id", alert_id, operator, note)
+
+
+def check_resolve_request(incident_id: str, operator: str, note: str) -> str | None:
+    """Why a request to resolve an incident is malformed, or None."""
+    return _check_operator_request("incident id", incident_id, operator, note)
+
+
+def _check_operator_request(what: str, target: str, operator: str, note: str) -> str | None:
+    if not isinstance(target, str) or not ID_PATTERN.match(target):
+        return f"{what} {target!r} must match {ID_PATTERN.pattern}"
     if not isinstance(operator, str):
         return "operator must be a string"
     problem = check_operator(operator)
@@ -207,6 +224,8 @@ class AlertView:
     incident_id: str
     status: str
     acknowledged_by: str = ""
+    resolved_by: str = ""
+    """Who resolved its incident, "" while the incident is not resolved."""
 
 
 @dataclass(frozen=True)
@@ -221,7 +240,7 @@ class AlertsView:
 
 @dataclass(frozen=True)
 class AckResult:
-    """The outcome of an acknowledgement."""
+    """The outcome of an acknowledgement or a resolution."""
 
     ok: bool
     message: str
@@ -239,7 +258,9 @@ class AlertService:
         keys: the site's keys.
         session: where receipts, acks and incident updates go; None (the CLI's offline
             acknowledgement) publishes nothing.
-        realtime: acknowledgement stamps are `time.time()`; under sync, the last tick's time.
+        realtime: alerts are taken in as they arrive (from `attach` on), and acknowledgement
+            stamps are `time.time()`; under sync, alerts wait for `step` and stamps are the last
+            tick's time.
         webhook: escalations are POSTed here when given.
     """
 
@@ -262,6 +283,13 @@ class AlertService:
         self._view_version = -1
         self._decls: list[Any] = []
         self._filed: list[tuple[Alert, str]] = []
+        self._on_change: Callable[[], None] | None = None
+        self._stop = threading.Event()
+        self._ingester: threading.Thread | None = None
+
+    def on_change(self, callback: Callable[[], None]) -> None:
+        """Call `callback()` (quickly, under this service's lock) whenever what the map shows changed."""
+        self._on_change = callback
 
     # ------------------------------------------------------------- zenoh side
 
@@ -270,8 +298,13 @@ class AlertService:
         self.session = session
         self._decls += [
             session.declare_subscriber(self.keys.alert("*"), typed_handler(Alert, self.on_alert, self.drops)),
-            session.declare_queryable(ack_key(self.keys), self._on_ack_query),
+            session.declare_queryable(ack_key(self.keys), lambda q: self._serve(q, "alert_id", self.acknowledge)),
+            session.declare_queryable(resolve_key(self.keys),
+                                      lambda q: self._serve(q, "incident_id", self.resolve)),
         ]
+        if self.realtime and self._ingester is None:
+            self._ingester = threading.Thread(target=self._ingest_on_arrival, name="alert-ingest", daemon=True)
+            self._ingester.start()
 
     def on_alert(self, key: str, alert: Alert) -> None:
         """Enqueue an alert that arrived on `key` (thread-safe)."""
@@ -280,31 +313,43 @@ class AlertService:
             return
         self._inbox.put(alert)
 
-    def _on_ack_query(self, query: zenoh.Query) -> None:
+    def _serve(self, query: zenoh.Query, target: str, act: Callable[..., AckResult]) -> None:
+        """Answer an operator query {target: id, "operator", "note"} with `act`'s result as JSON."""
         try:
             request = json.loads(query.payload.to_bytes()) if query.payload is not None else None
             if not isinstance(request, dict):
                 raise ValueError("the request must be a JSON object")
-            alert_id, operator, note = request.get("alert_id"), request.get("operator"), request.get("note", "")
-            problem = check_ack_request(alert_id, operator, note)
-            result = AckResult(False, problem) if problem else self.acknowledge(alert_id, operator, note,
-                                                                                 source="cli")
+            result = act(request.get(target), request.get("operator"), request.get("note", ""), source="cli")
         except (ValueError, UnicodeDecodeError) as exc:
             result = AckResult(False, f"bad request: {exc}")
         reply = {"ok": result.ok, "message": result.message, "incident_id": result.incident_id}
         query.reply(query.key_expr, json.dumps(reply).encode("utf-8"))
 
+    def _ingest_on_arrival(self) -> None:
+        while not self._stop.is_set():
+            alert = self._inbox.get(timeout=0.2)
+            if alert is None:
+                continue
+            try:
+                self.ingest(alert, time.time())
+            except Exception:  # noqa: BLE001 - unreceipted, so the robot sends it again; keep ingesting
+                log.exception("alert %s not taken in", alert.alert_id)
+
     def close(self) -> None:
         for d in self._decls:
             d.undeclare()
         self._decls.clear()
+        self._stop.set()
+        if self._ingester is not None:
+            self._ingester.join(timeout=5.0)
         if self.webhook is not None:
             self.webhook.close()
 
     # ------------------------------------------------------------- loop side
 
     def step(self, now: float) -> list[tuple[Alert, str]]:
-        """Take in every alert that arrived, then escalate what is overdue.
+        """Take in every alert that arrived (in real time the ingest thread took most), then
+        escalate what is overdue.
 
         Returns:
             (alert, incident id) of each alert stored for the first time since the last step.
@@ -389,7 +434,7 @@ class AlertService:
             return AckResult(False, problem)
         operator = operator.strip()
         with self._lock:
-            stamp = now if now is not None else (time.time() if self.realtime else self._now)
+            stamp = self._stamp(now)
             alert = self.store.alert(alert_id)
             if alert is None:
                 return AckResult(False, f"no alert {alert_id}")
@@ -407,8 +452,36 @@ class AlertService:
             self._publish_ack(ack)
             if inc is not None:
                 self._publish_incident(inc)
-            self._version += 1
+            self.changed()
             return AckResult(True, f"alert {alert_id} acknowledged by {operator}", alert.incident_id)
+
+    def resolve(self, incident_id: str, operator: str, note: str = "", *, source: str = "web",
+                now: float | None = None) -> AckResult:
+        """Resolve an incident for `operator`: store who and when, publish its `IncidentUpdate`.
+
+        Its dispatched backups and perimeter guards are released on the next tick.
+        """
+        problem = check_resolve_request(incident_id, operator, note)
+        if problem:
+            return AckResult(False, problem)
+        operator = operator.strip()
+        with self._lock:
+            stamp = self._stamp(now)
+            inc = self.store.incident(incident_id)
+            if inc is None:
+                return AckResult(False, f"no incident {incident_id}")
+            if inc.status == "resolved":
+                return AckResult(False, f"incident {incident_id} was already resolved by {inc.resolved_by}",
+                                 incident_id)
+            inc = replace(inc, status="resolved", resolved_by=operator, resolved_at=stamp, updated=stamp)
+            if not self.store.resolve(inc, note, source):
+                return AckResult(False, f"incident {incident_id} was already resolved", incident_id)
+            log.info("incident %s resolved by %s (%s)", incident_id, operator, source)
+            self._publish_incident(inc)
+            return AckResult(True, f"incident {incident_id} resolved by {operator}", incident_id)
+
+    def _stamp(self, now: float | None) -> float:
+        return now if now is not None else (time.time() if self.realtime else self._now)
 
     # ------------------------------------------------------------- publishing
 
@@ -425,20 +498,22 @@ class AlertService:
                 stamp=ack.stamp))
 
     def _publish_incident(self, inc: IncidentRow) -> IncidentUpdate:
-        self._version += 1
+        self.changed()
         update = IncidentUpdate(
             incident_id=inc.incident_id, hazard=inc.hazard, status=inc.status, position=inc.position,
             severity=inc.severity, alert_ids=self.store.alert_ids(inc.incident_id)[-1024:],
             robots=self.store.robots(inc.incident_id)[-256:], stamp=inc.updated,
-            acknowledged_by=inc.acknowledged_by)
+            acknowledged_by=inc.acknowledged_by, resolved_by=inc.resolved_by)
         if self.session is not None:
             put(self.session, self.keys.incident(inc.incident_id), update)
         return update
 
     def changed(self) -> None:
-        """Something the map shows changed elsewhere (a notification, a goal): rebuild the view."""
+        """Something the map shows changed (here, or elsewhere: a notification, a goal)."""
         with self._lock:
             self._version += 1
+            if self._on_change is not None:
+                self._on_change()
 
     # ------------------------------------------------------------- the map's view
 
@@ -448,50 +523,72 @@ class AlertService:
             fresh = time.monotonic() - self._view_built < VIEW_REFRESH
             if self._view is not None and fresh and self._view_version == self._version:
                 return self._view
-            alerts, incidents = self.store.alerts(), self.store.open_incidents()
+            alerts, incidents = self.store.alerts(), self.store.incidents()
             notifications = self.store.notifications()
             timelines = {i.incident_id: incident_timeline(i.incident_id, alerts, notifications,
-                                                          self.store.actions(i.incident_id)) for i in incidents}
+                                                          self.store.actions(i.incident_id))
+                         for i in incidents if i.status != "resolved"}
             self._view = build_view(alerts, incidents, timelines)
             self._view_version, self._view_built = self._version, time.monotonic()
             return self._view
 
 
 def alert_status(row: AlertRow, incident: IncidentRow | None) -> str:
-    """An alert's status: its own acknowledgement, else its incident's status."""
+    """An alert's status: its incident's resolution, else its own acknowledgement, else its
+    incident's status."""
+    if incident is not None and incident.status == "resolved":
+        return "resolved"
     if row.acknowledged_by:
         return "acknowledged"
     return incident.status if incident is not None else "open"
 
 
 def sort_alerts(rows: list[AlertView]) -> list[AlertView]:
-    """Unacknowledged first; then most severe; then newest."""
-    return sorted(rows, key=lambda a: (bool(a.acknowledged_by), -a.severity, -a.stamp, a.alert_id))
+    """Unresolved first; of those unacknowledged first; then most severe; then newest."""
+    return sorted(rows, key=lambda a: (bool(a.resolved_by), bool(a.acknowledged_by), -a.severity, -a.stamp,
+                                       a.alert_id))
 
 
 def build_view(alerts: list[AlertRow], incidents: list[IncidentRow],
                timelines: Mapping[str, tuple[TimelineEntry, ...]] | None = None) -> AlertsView:
-    """The map's view of `alerts` and the open `incidents` (with their timelines, if given)."""
+    """The map's view of `alerts`, with their `incidents` (the view keeps the unresolved ones,
+    with their timelines, if given)."""
     by_id = {i.incident_id: i for i in incidents}
-    views = [AlertView(
-        alert_id=a.alert_id, robot_id=a.robot_id, stamp=a.stamp, hazard=a.hazard, severity=a.severity,
-        stage=a.stage, summary=a.summary, rgb_jpeg=a.rgb_jpeg, thermal_jpeg=a.thermal_jpeg,
-        incident_id=a.incident_id, status=alert_status(a, by_id.get(a.incident_id)),
-        acknowledged_by=a.acknowledged_by) for a in alerts]
-    return AlertsView(tuple(sort_alerts(views)[:PANEL_ALERTS]), tuple(incidents), dict(timelines or {}))
+    views = []
+    for a in alerts:
+        inc = by_id.get(a.incident_id)
+        views.append(AlertView(
+            alert_id=a.alert_id, robot_id=a.robot_id, stamp=a.stamp, hazard=a.hazard, severity=a.severity,
+            stage=a.stage, summary=a.summary, rgb_jpeg=a.rgb_jpeg, thermal_jpeg=a.thermal_jpeg,
+            incident_id=a.incident_id, status=alert_status(a, inc), acknowledged_by=a.acknowledged_by,
+            resolved_by=inc.resolved_by if inc is not None else ""))
+    unresolved = tuple(i for i in incidents if i.status != "resolved")
+    return AlertsView(tuple(sort_alerts(views)[:PANEL_ALERTS]), unresolved, dict(timelines or {}))
 
 
 def _incident_json(update: IncidentUpdate) -> dict[str, Any]:
     return {"incident_id": update.incident_id, "hazard": update.hazard, "status": update.status,
             "position": list(update.position), "severity": update.severity, "alert_ids": list(update.alert_ids),
-            "robots": list(update.robots), "stamp": update.stamp, "acknowledged_by": update.acknowledged_by}
+            "robots": list(update.robots), "stamp": update.stamp, "acknowledged_by": update.acknowledged_by,
+            "resolved_by": update.resolved_by}
 
 
 def request_ack(session: zenoh.Session, keys: Keys, alert_id: str, operator: str, note: str,
                 timeout: float = 2.0) -> dict[str, Any] | None:
     """Ask a running control center to acknowledge; its reply, or None if none answered."""
-    payload = json.dumps({"alert_id": alert_id, "operator": operator, "note": note}).encode("utf-8")
-    for reply in session.get(ack_key(keys), payload=payload, timeout=timeout):
+    return _request(session, ack_key(keys), {"alert_id": alert_id, "operator": operator, "note": note}, timeout)
+
+
+def request_resolve(session: zenoh.Session, keys: Keys, incident_id: str, operator: str, note: str,
+                    timeout: float = 2.0) -> dict[str, Any] | None:
+    """Ask a running control center to resolve an incident; its reply, or None if none answered."""
+    return _request(session, resolve_key(keys), {"incident_id": incident_id, "operator": operator, "note": note},
+                    timeout)
+
+
+def _request(session: zenoh.Session, key: str, request: dict[str, str], timeout: float) -> dict[str, Any] | None:
+    payload = json.dumps(request).encode("utf-8")
+    for reply in session.get(key, payload=payload, timeout=timeout):
         if reply.ok is not None:
             try:
                 answer = json.loads(reply.ok.payload.to_bytes())

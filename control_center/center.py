@@ -1,6 +1,7 @@
 """The control center: registry, patrol planning and the web map on one loop and one clock.
 
-Each tick: take in what arrived (`FleetRegistry.update`), file alerts and store
+Each tick: take in what arrived (`FleetRegistry.update`), file alerts (in real time the
+alert service files them as they arrive and tells the web map at once) and store
 notifications, let docking, the perimeter and dispatch hold robots to goals or release them
 (`GoalBook`), re-split the patrol among the robots no goal holds if that set changed, re-send
 any task or goal a robot does not report running (once per fleet second at most, so a lost
@@ -146,6 +147,9 @@ class ControlCenter:
             self.webmap: WebMap | None = None if config.headless else _open_webmap(self.facility, config)
             if self.webmap is not None:
                 self.webmap.on_acknowledge(lambda a, o, n: self.alerts.acknowledge(a, o, n, source="web"))
+                self.webmap.on_resolve(lambda i, o, n: self.alerts.resolve(i, o, n, source="web"))
+                self.webmap.watch_alerts(self.alerts.view)
+                self.alerts.on_change(self.webmap.alerts_changed)
         except BaseException:
             self.session.close()  # its declarations go with it
             self.store.close()
@@ -197,7 +201,6 @@ class ControlCenter:
         self._heal(now)
         if self.webmap is not None:
             self.webmap.show(self._snapshot(now))
-            self.webmap.show_alerts(self.alerts.view())
 
     def _replan(self, now: float) -> None:
         # Robots held by a goal are out of the patrol; releasing one re-plans it back in.
@@ -237,8 +240,9 @@ class ControlCenter:
         views = []
         for r in self.registry.live:
             rec = self.registry.record(r)
-            task = self.goals.task(r) or self._tasks.get(r)
-            views.append(RobotView(rec.state, task.task_id if task else "", rec.last_seen))
+            goal = self.goals.task(r)
+            task = goal or self._tasks.get(r)
+            views.append(RobotView(rec.state, task.task_id if task else "", rec.last_seen, goal))
         visits = {cp: v.stamp for cp, v in self.registry.last_visits.items()}
         return FleetSnapshot(now, self.config.sync, tuple(views), visits)
 

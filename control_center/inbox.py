@@ -42,6 +42,14 @@ class Inbox(Generic[M]):
         """Enqueue a message (thread-safe)."""
         self._queue.put(msg)
 
+    def get(self, timeout: float) -> M | None:
+        """The next message as it arrives, None after `timeout` seconds (real time only: it
+        bypasses the lockstep hold)."""
+        try:
+            return self._queue.get(timeout=timeout)
+        except queue.Empty:
+            return None
+
     def drain(self, now: float) -> list[M]:
         """Everything that arrived and is due at fleet time `now`, sorted by (robot id, stamp)."""
         items, self._held = self._held, []

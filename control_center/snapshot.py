@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
-from shared.messages import RobotState
+from shared.messages import GoalTask, RobotState
 
 
 @dataclass(frozen=True)
@@ -16,11 +16,13 @@ class RobotView:
         state: its latest RobotState.
         assigned_task: the task id the control center assigned it, "" when none.
         last_seen: fleet time its latest state was taken in.
+        goal: the goal the control center holds it to, None while it patrols.
     """
 
     state: RobotState
     assigned_task: str = ""
     last_seen: float = 0.0
+    goal: GoalTask | None = None
 
 
 @dataclass(frozen=True)

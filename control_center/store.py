@@ -28,7 +28,8 @@ from typing import Any
 
 from shared.messages import Alert, Notification
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+"""2 added incidents.resolved_by and resolved_at; a version-1 file is upgraded on open."""
 DEFAULT_DB = "./safeguard.db"
 
 _SCHEMA = """
@@ -44,7 +45,9 @@ CREATE TABLE IF NOT EXISTS incidents (
     last_alert REAL NOT NULL,
     updated REAL NOT NULL,
     acknowledged_by TEXT NOT NULL DEFAULT '',
-    escalated_at REAL
+    escalated_at REAL,
+    resolved_by TEXT NOT NULL DEFAULT '',
+    resolved_at REAL
 );
 CREATE TABLE IF NOT EXISTS alerts (
     alert_id TEXT PRIMARY KEY,
@@ -134,6 +137,8 @@ class IncidentRow:
     updated: float
     acknowledged_by: str
     escalated_at: float | None
+    resolved_by: str = ""
+    resolved_at: float | None = None
 
 
 @dataclass(frozen=True)
@@ -229,6 +234,8 @@ class AlertStore:
                 rows = db.execute("SELECT version FROM schema_version").fetchall()
                 if not rows:
                     db.execute("INSERT INTO schema_version (version) VALUES (?)", (SCHEMA_VERSION,))
+                elif rows[0][0] == 1:
+                    _upgrade_from_1(db)
                 elif rows[0][0] != SCHEMA_VERSION:
                     raise StoreError(f"{self.path}: schema version {rows[0][0]}, this code reads "
                                      f"{SCHEMA_VERSION}")
@@ -400,6 +407,22 @@ class AlertStore:
                                                          "operator": ack.operator, "source": ack.source})
         return True
 
+    def resolve(self, inc: IncidentRow, note: str, source: str) -> bool:
+        """Store a resolved incident (`inc`, with `resolved_by` and `resolved_at`), the operator
+        action and the audit line in one transaction; False (nothing written) if it was resolved."""
+        assert inc.resolved_at is not None and inc.resolved_by
+        with self._tx() as db:
+            row = db.execute("SELECT status FROM incidents WHERE incident_id = ?", (inc.incident_id,)).fetchone()
+            if row is None or row[0] == "resolved":
+                return False
+            _put_incident(db, inc)
+            db.execute("INSERT INTO operator_actions (stamp, operator, action, target, detail) VALUES (?,?,?,?,?)",
+                       (inc.resolved_at, inc.resolved_by, "resolve", inc.incident_id,
+                        json.dumps({"note": note, "source": source})))
+            _audit(db, inc.resolved_at, "incident_resolved", {"incident_id": inc.incident_id,
+                                                               "operator": inc.resolved_by, "source": source})
+        return True
+
     def operator_actions(self) -> list[tuple[float, str, str, str, str]]:
         with self._lock:
             return list(self._db.execute(
@@ -474,18 +497,26 @@ def _alert(r: tuple[Any, ...]) -> AlertRow:
 def _incident(r: tuple[Any, ...]) -> IncidentRow:
     return IncidentRow(incident_id=r[0], hazard=r[1], status=r[2], position=(r[3], r[4], r[5]), severity=r[6],
                        priority=r[7], opened=r[8], last_alert=r[9], updated=r[10], acknowledged_by=r[11],
-                       escalated_at=r[12])
+                       escalated_at=r[12], resolved_by=r[13], resolved_at=r[14])
+
+
+def _upgrade_from_1(db: sqlite3.Connection) -> None:
+    # Version 1 files (before incidents could be resolved) lack who resolved an incident and when.
+    db.execute("ALTER TABLE incidents ADD COLUMN resolved_by TEXT NOT NULL DEFAULT ''")
+    db.execute("ALTER TABLE incidents ADD COLUMN resolved_at REAL")
+    db.execute("UPDATE schema_version SET version = ?", (SCHEMA_VERSION,))
 
 
 def _put_incident(db: sqlite3.Connection, inc: IncidentRow) -> None:
     db.execute(
         "INSERT INTO incidents (incident_id, hazard, status, x, y, z, severity, priority, opened, last_alert,"
-        " updated, acknowledged_by, escalated_at) VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?)"
+        " updated, acknowledged_by, escalated_at, resolved_by, resolved_at) VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)"
         " ON CONFLICT(incident_id) DO UPDATE SET status=excluded.status, x=excluded.x, y=excluded.y,"
         " z=excluded.z, severity=excluded.severity, priority=excluded.priority, last_alert=excluded.last_alert,"
-        " updated=excluded.updated, acknowledged_by=excluded.acknowledged_by, escalated_at=excluded.escalated_at",
+        " updated=excluded.updated, acknowledged_by=excluded.acknowledged_by, escalated_at=excluded.escalated_at,"
+        " resolved_by=excluded.resolved_by, resolved_at=excluded.resolved_at",
         (inc.incident_id, inc.hazard, inc.status, *inc.position, inc.severity, inc.priority, inc.opened,
-         inc.last_alert, inc.updated, inc.acknowledged_by, inc.escalated_at))
+         inc.last_alert, inc.updated, inc.acknowledged_by, inc.escalated_at, inc.resolved_by, inc.resolved_at))
 
 
 def _audit(db: sqlite3.Connection, stamp: float, event: str, detail: dict[str, Any]) -> None:

@@ -5,12 +5,16 @@ swaps a reference); a render thread draws the scene at most `max_rate` times a s
 to viser only the scene nodes whose content changed, and the alerts as soon as they change. Viser serves the page and the websocket on its own
 threads, so a slow browser never slows the tick loop.
 
-Alerts arrive the same way (`WebMap.show_alerts`, an `AlertsView`): the Alerts panel lists
-them, unacknowledged and most severe first, each with its evidence, operator and note inputs
-and an Acknowledge button; hazard markers on the plant sit at each unresolved incident, sized
-by severity, coloured by hazard and labelled ESCALATED when escalated. Viser's GUI state is the
-server's, so every connected browser sees the same panel, and an acknowledgement made anywhere
-(another browser, the CLI) shows in all of them.
+Alerts are pulled (`WebMap.watch_alerts` names the `AlertsView` source): the render thread
+asks for the view at least every frame period, and at once when told `alerts_changed`, so an
+alert reaches the browsers as soon as it is stored rather than at the next tick. The Alerts
+panel lists them, unresolved, unacknowledged and most severe first, each with its evidence,
+operator and note inputs, an Acknowledge and a Resolve incident button; hazard markers on the
+plant sit at each unresolved incident, sized by severity, coloured by hazard and labelled
+ESCALATED when escalated. A robot held by a goal (perimeter, dispatch, dock) has a marker in
+its colour on its goal point, labelled with the goal's kind. Viser's GUI state is the server's,
+so every connected browser sees the same panel, and an acknowledgement or resolution made
+anywhere (another browser, the CLI) shows in all of them.
 """
 
 from __future__ import annotations
@@ -38,6 +42,7 @@ from control_center.floorplan import (
 from control_center.snapshot import FleetSnapshot, RobotView
 from control_center.store import IncidentRow
 from shared.facility import Facility
+from shared.messages import GoalTask
 
 log = logging.getLogger(__name__)
 
@@ -64,7 +69,12 @@ TIMELINE_INCIDENTS = 5
 """Most incidents the timeline shows, most recently updated first."""
 EVIDENCE_WIDTH = 240
 """Pixels: evidence images are scaled down to this width for the panel."""
-AckCallback = Callable[[str, str, str], AckResult]
+ALERTS_GAP = 0.05
+"""Seconds between two alert-panel updates at least: an alert storm costs the map 20 views a
+second, not one per alert; a lone alert goes out at once."""
+GOAL_RADIUS = 0.45
+OperatorCallback = Callable[[str, str, str], AckResult]
+"""(alert or incident id, operator, note) -> the outcome."""
 
 
 @dataclass
@@ -74,10 +84,12 @@ class _AlertRow:
     operator: viser.GuiInputHandle
     note: viser.GuiInputHandle
     button: viser.GuiButtonHandle
+    resolve: viser.GuiButtonHandle
     error: viser.GuiMarkdownHandle
     images: list[viser.GuiImageHandle]
     content: str = ""
-    acknowledged: bool = False
+    done: tuple[bool, bool] = (False, False)
+    """(acknowledged, resolved) as shown."""
 
 
 @dataclass
@@ -96,6 +108,8 @@ class _RobotNodes:
     path_points: tuple[tuple[float, float], ...] = ()
     path_sent: float = -math.inf
     text: str = ""
+    goal: tuple[viser.MeshHandle, viser.LabelHandle] | None = None
+    goal_key: tuple = ()
 
 
 @dataclass
@@ -117,9 +131,11 @@ class _WebMapState:
     timeline: viser.GuiMarkdownHandle | None = None
     alert_rows: dict[str, _AlertRow] = field(default_factory=dict)
     hazards: dict[str, _HazardNodes] = field(default_factory=dict)
-    pending_alerts: AlertsView | None = None
+    alerts_source: Callable[[], AlertsView] | None = None
+    alerts_dirty: bool = False
     shown_alerts: AlertsView | None = None
-    on_ack: AckCallback | None = None
+    on_ack: OperatorCallback | None = None
+    on_resolve: OperatorCallback | None = None
     lock: threading.Lock = field(default_factory=threading.Lock)
 
 
@@ -173,15 +189,24 @@ class WebMap:
         self._state.pending = snapshot
         self._state.wake.set()
 
-    def show_alerts(self, view: AlertsView) -> None:
-        """Hand over the latest alerts and incidents; returns at once."""
-        if view is not self._state.pending_alerts:
-            self._state.pending_alerts = view
-            self._state.wake.set()
+    def watch_alerts(self, source: Callable[[], AlertsView]) -> None:
+        """Show the alerts and incidents `source()` returns (it is called from the render
+        thread; return the same object while nothing changed)."""
+        self._state.alerts_source = source
+        self.alerts_changed()
 
-    def on_acknowledge(self, callback: AckCallback) -> None:
+    def alerts_changed(self) -> None:
+        """The alerts' view changed: show it now (thread-safe, returns at once)."""
+        self._state.alerts_dirty = True
+        self._state.wake.set()
+
+    def on_acknowledge(self, callback: OperatorCallback) -> None:
         """Call `callback(alert_id, operator, note)` when an operator clicks Acknowledge."""
         self._state.on_ack = callback
+
+    def on_resolve(self, callback: OperatorCallback) -> None:
+        """Call `callback(incident_id, operator, note)` when an operator clicks Resolve incident."""
+        self._state.on_resolve = callback
 
     def close(self) -> None:
         """Stop rendering and shut the viser server down."""
@@ -202,20 +227,25 @@ class WebMap:
     # ------------------------------------------------------------- render thread
 
     def _render_loop(self) -> None:
-        # Alerts go out as soon as they change (an operator waits for them); the scene at most
-        # `max_rate` times a second (it changes every tick).
+        # Alerts go out as soon as they change (an operator waits for them), at most every
+        # ALERTS_GAP; the scene at most `max_rate` times a second (it changes every tick).
         st = self._state
-        next_scene = 0.0
+        next_scene = next_alerts = 0.0
         while not st.stop.is_set():
-            st.wake.wait(timeout=self._period)
+            dirty = st.alerts_dirty and st.alerts_source is not None
+            wait = max(0.0, next_alerts - time.monotonic()) if dirty else self._period
+            st.wake.wait(timeout=wait)
             st.wake.clear()
             if st.stop.is_set():
                 continue
             try:
-                alerts = st.pending_alerts
-                if alerts is not None and alerts is not st.shown_alerts:
-                    self._render_alerts(alerts)
-                    st.shown_alerts = alerts
+                now = time.monotonic()
+                if st.alerts_source is not None and now >= next_alerts:
+                    st.alerts_dirty = False
+                    alerts = st.alerts_source()
+                    if alerts is not st.shown_alerts:
+                        self._render_alerts(alerts)
+                        st.shown_alerts, next_alerts = alerts, now + ALERTS_GAP
                 snapshot, now = st.pending, time.monotonic()
                 if snapshot is not None and snapshot is not st.shown and now >= next_scene:
                     self._render(snapshot)
@@ -231,6 +261,7 @@ class WebMap:
                 nodes = st.robots.pop(gone)
                 nodes.frame.remove()
                 nodes.path.remove()
+                self._render_goal(gone, nodes, None)
             for view in snap.robots:
                 self._render_robot(view)
             for cp_id, marker in st.markers.items():
@@ -271,6 +302,27 @@ class WebMap:
         if text != nodes.text:
             nodes.label.text = text
             nodes.text = text
+        self._render_goal(s.robot_id, nodes, view.goal)
+
+    def _render_goal(self, robot_id: str, nodes: _RobotNodes, goal: GoalTask | None) -> None:
+        key = () if goal is None else (goal.task_id, goal.kind, goal.goal)
+        if key == nodes.goal_key:
+            return
+        if nodes.goal is not None:
+            for handle in nodes.goal:
+                handle.remove()
+            nodes.goal = None
+        nodes.goal_key = key
+        if goal is None:
+            return
+        scene, (x, y) = self._state.server.scene, goal.goal
+        colour = self._state.robot_colours.get(robot_id, ROBOT_COLOURS[0])
+        root = f"/goals/{robot_id}"
+        marker = scene.add_cylinder(f"{root}/marker", radius=GOAL_RADIUS, height=0.5, color=colour, opacity=0.85,
+                                    position=(x, y, 0.25), cast_shadow=False)
+        label = scene.add_label(f"{root}/label", goal_text(robot_id, goal), position=(x, y, 1.0),
+                                anchor="bottom-center", font_screen_scale=0.9)
+        nodes.goal = (marker, label)
 
     def _add_robot(self, robot_id: str, colour: Rgb) -> _RobotNodes:
         scene = self._state.server.scene
@@ -308,14 +360,14 @@ class WebMap:
                 if content != row.content:
                     row.text.content = content
                     row.content = content
-                acknowledged = bool(alert.acknowledged_by)
-                if acknowledged != row.acknowledged:
-                    row.button.disabled = acknowledged
-                    row.operator.disabled = row.note.disabled = acknowledged
-                    if acknowledged:
+                done = (bool(alert.acknowledged_by), bool(alert.resolved_by))
+                if done != row.done:
+                    row.button.disabled = any(done)
+                    row.resolve.disabled = row.operator.disabled = row.note.disabled = done[1]
+                    if any(done):
                         row.error.content = ""
-                    row.acknowledged = acknowledged
-            open_count = sum(1 for a in view.alerts if not a.acknowledged_by)
+                    row.done = done
+            open_count = sum(1 for a in view.alerts if not a.acknowledged_by and not a.resolved_by)
             escalated = sum(1 for i in view.incidents if i.status == "escalated")
             summary = (f"**{len(view.alerts)}** alerts, **{open_count}** unacknowledged, "
                        f"**{len(view.incidents)}** open incidents"
@@ -343,39 +395,39 @@ class WebMap:
                 pixels = _decode_jpeg(jpeg)
                 if pixels is not None:
                     images.append(gui.add_image(pixels, format="jpeg"))
-            operator = gui.add_text("Operator", "", hint="your name, required to acknowledge")
+            operator = gui.add_text("Operator", "", hint="your name, required to acknowledge or resolve")
             note = gui.add_text("Note", "")
             button = gui.add_button("Acknowledge", color="red")
+            resolve = gui.add_button("Resolve incident", color="green")
             error = gui.add_markdown("")
-        row = _AlertRow(folder, text, operator, note, button, error, images)
-        alert_id = alert.alert_id
+        row = _AlertRow(folder, text, operator, note, button, resolve, error, images)
+        alert_id, incident_id = alert.alert_id, alert.incident_id
 
         @button.on_click
         def _(event: viser.GuiEvent) -> None:
-            self._acknowledge_clicked(alert_id, row, event)
+            self._operator_clicked(row, event, "acknowledge", alert_id, self._state.on_ack)
+
+        @resolve.on_click
+        def _(event: viser.GuiEvent) -> None:
+            self._operator_clicked(row, event, "resolve", incident_id, self._state.on_resolve)
 
         return row
 
-    def _acknowledge_clicked(self, alert_id: str, row: _AlertRow, event: viser.GuiEvent) -> None:
+    def _operator_clicked(self, row: _AlertRow, event: viser.GuiEvent, verb: str, target: str,
+                          callback: OperatorCallback | None) -> None:
         operator, note = row.operator.value.strip(), row.note.value
         if not operator:
-            row.error.content = "**Error:** type your operator name before acknowledging."
+            row.error.content = f"**Error:** type your operator name before you {verb}."
             if event.client is not None:
-                event.client.add_notification("Not acknowledged", "Type your operator name first.",
+                event.client.add_notification("Not done", "Type your operator name first.",
                                               color="red", auto_close_seconds=5.0)
             return
-        callback = self._state.on_ack
         if callback is None:
-            row.error.content = "**Error:** acknowledgement is not available."
+            row.error.content = f"**Error:** {verb} is not available."
             return
-        result = callback(alert_id, operator, note)
-        if result.ok:
-            row.error.content = ""
-            row.button.disabled = True
-            # The next view shows "acknowledged by"; until then, say so here.
-            row.text.content = row.content = row.content + f"\n\n**acknowledged by {operator}**"
-        else:
-            row.error.content = f"**Error:** {result.message}"
+        result = callback(target, operator, note)
+        # The view that follows at once shows who did it; an error stays until the next click.
+        row.error.content = "" if result.ok else f"**Error:** {result.message}"
 
     def _render_hazard(self, inc: IncidentRow) -> None:
         st = self._state
@@ -411,9 +463,16 @@ def hazard_label(inc: IncidentRow) -> str:
     return text
 
 
+def goal_text(robot_id: str, goal: GoalTask) -> str:
+    """A goal marker's label: whose goal and its kind."""
+    return f"{robot_id} · {goal.kind} goal"
+
+
 def _alert_markdown(a: AlertView) -> str:
     stage = f" · stage {a.stage}" if a.stage else ""
-    if a.acknowledged_by:
+    if a.resolved_by:
+        status = f"**resolved by {a.resolved_by}**"
+    elif a.acknowledged_by:
         status = f"**acknowledged by {a.acknowledged_by}**"
     elif a.status == "escalated":
         status = "**ESCALATED** (unacknowledged)"
@@ -494,6 +553,8 @@ def _status_markdown(snap: FleetSnapshot) -> str:
         task = s.task_id or "—"
         if v.assigned_task and s.task_id != v.assigned_task:
             task += " (assigning)"
-        rows.append(f"| **{s.robot_id}** | {s.mode} | {task} | {s.goal_checkpoint or '—'} | "
+        goal = (f"{v.goal.kind} at ({v.goal.goal[0]:.1f}, {v.goal.goal[1]:.1f})" if v.goal
+                else s.goal_checkpoint or "—")
+        rows.append(f"| **{s.robot_id}** | {s.mode} | {task} | {goal} | "
                     f"{s.battery:.0%} | {_age(snap.stamp - v.last_seen)} |")
     return "\n".join(rows)

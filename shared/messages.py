@@ -452,6 +452,7 @@ class IncidentUpdate:
         robots: robots that reported it.
         stamp: fleet time of this update.
         acknowledged_by: operator, "" while unacknowledged.
+        resolved_by: the operator who resolved it, "" until resolved.
     """
 
     incident_id: str
@@ -463,6 +464,7 @@ class IncidentUpdate:
     robots: list[str] = bounded(default_factory=list, max_len=256)
     stamp: float = bounded(lo=0.0)
     acknowledged_by: str = bounded("", max_len=64)
+    resolved_by: str = bounded("", max_len=64)
 
     def __post_init__(self) -> None:
         check_id(self.incident_id, "incident_id")

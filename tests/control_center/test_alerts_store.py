@@ -28,7 +28,7 @@ def service(tmp_path):
 def test_wal_and_schema(service):
     assert service.store.pragma("journal_mode") == "wal"
     assert service.store.pragma("synchronous") == 2  # FULL
-    assert service.store.schema_version == 1
+    assert service.store.schema_version == 2
 
 
 def test_same_alert_stored_once(service):
