@@ -19,13 +19,14 @@ import sqlite3
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import pytest
 
+from tests.deploy.fleet import ProbeLog, Processes, wait_until
 from tests.deploy.netns import Lab, unavailable
 from tests.deploy.site import S, identity_flags, make_certs, make_site, wait_log
 
@@ -42,49 +43,19 @@ STARTUP = 120.0
 class Fleet:
     lab: Lab
     site: Path
-    logs: Path
-    procs: dict[str, subprocess.Popen] = field(default_factory=dict)
+    procs: Processes
     up_after: float = 0.0
     """Seconds from starting the router to both robots patrolling."""
 
     @property
-    def probe(self) -> list[dict[str, Any]]:
-        path = self.logs / "probe.jsonl"
-        if not path.exists():
-            return []
-        return [json.loads(line) for line in path.read_text().splitlines() if line.endswith("}")]
-
-    def states(self, robot: str, since: float = 0.0) -> list[dict[str, Any]]:
-        return [r for r in self.probe if r["type"] == "RobotState" and r["robot_id"] == robot and r["t"] >= since]
+    def seen(self) -> ProbeLog:
+        return ProbeLog(self.procs.logs / "probe.jsonl")
 
     def log(self, name: str) -> Path:
-        return self.logs / f"{name}.log"
+        return self.procs.log(name)
 
-    def alive(self) -> dict[str, int | None]:
-        return {name: p.poll() for name, p in self.procs.items()}
-
-
-def wait_until(check: Callable[[], bool], timeout: float, what: str, fleet: Fleet) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if check():
-            return
-        dead = {n: rc for n, rc in fleet.alive().items() if rc is not None}
-        assert not dead, f"processes died while waiting for {what}: {dead}"
-        time.sleep(0.5)
-    raise AssertionError(f"{what}: not within {timeout} s")
-
-
-def runs_newest_task(fleet: Fleet, robot: str, since: float) -> bool:
-    """Since `since`, the control center sent the robot a task and the robot reports running it."""
-    sent = [r for r in fleet.probe if r["type"] == "PatrolTask" and r["robot_id"] == robot and r["t"] >= since]
-    return bool(sent) and any(s["task_id"] == sent[-1]["task_id"] for s in fleet.states(robot, sent[-1]["t"]))
-
-
-def patrolling(fleet: Fleet, robot: str, since: float = 0.0) -> bool:
-    """The robot reports a task from the control center and has moved under it since `since`."""
-    states = [s for s in fleet.states(robot, since) if s["task_id"] and s["mode"] == "patrol"]
-    return len(states) > 1 and abs(states[-1]["x"] - states[0]["x"]) + abs(states[-1]["y"] - states[0]["y"]) > 0.5
+    def run(self, name: str, host: str, *args: str) -> subprocess.Popen:
+        return self.procs.add(name, self.lab.run(host, self.log(name), *args))
 
 
 @pytest.fixture(scope="module")
@@ -99,28 +70,28 @@ def fleet(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Fleet]:
     with Lab() as lab:
         for host, octet in (("router", 1), ("center", 2), ("plant", 3), ("g1_0", 10), ("g1_1", 11), ("intruder", 66)):
             lab.add_host(host, octet)
-        f = Fleet(lab, site, logs)
+        f = Fleet(lab, site, Processes(logs))
         started = time.monotonic()
-        f.procs["router"] = lab.run("router", f.log("router"), "-m", "shared.router", "--zenoh-config",
+        f.run("router", "router", "-m", "shared.router", "--zenoh-config",
                                     str(site / "zenoh" / "router.json5"), "--listen", ROUTER)
         assert wait_log(f.log("router"), "zenoh router listening", timeout=60.0), f.log("router").read_text()
         connect = ["--connect", ROUTER]
-        f.procs["center"] = lab.run("center", f.log("center"), "-m", "control_center", "run", "--headless",
+        f.run("center", "center", "-m", "control_center", "run", "--headless",
                                     "--log-level", "INFO", "--db", str(root / "center.db"), *connect,
                                     *identity_flags(site, "control_center"))
-        f.procs["probe"] = lab.run("center", f.log("probe"), "-m", "tests.deploy.probe", "--out",
+        f.run("probe", "center", "-m", "tests.deploy.probe", "--out",
                                    str(logs / "probe.jsonl"), *connect, *identity_flags(site, "control_center"))
-        f.procs["plant"] = lab.run("plant", f.log("plant"), "-m", "fleet.sim", "--robots", str(len(ROBOTS)),
+        f.run("plant", "plant", "-m", "fleet.sim", "--robots", str(len(ROBOTS)),
                                    "--no-cameras", "--no-thermal", "--bms-keys", str(keys), "--bms-audit",
                                    str(root / "bms_audit.jsonl"), *connect, *identity_flags(site, "plant"))
         for robot in ROBOTS:
             own = root / f"{robot}.bms_key.yaml"
             subprocess.run([sys.executable, "-m", "shared.signing", "extract", str(keys), robot, "--out", str(own)],
                            check=True, capture_output=True, timeout=60)
-            f.procs[robot] = lab.run(robot, f.log(robot), "-m", "robot_agent", "--id", robot, "--no-perception",
+            f.run(robot, robot, "-m", "robot_agent", "--id", robot, "--no-perception",
                                      "--state-dir", str(root / robot), "--bms-keys", str(own), *connect,
                                      *identity_flags(site, robot))
-        wait_until(lambda: all(patrolling(f, r) for r in ROBOTS), STARTUP, "both robots patrolling", f)
+        wait_until(lambda: all(f.seen.patrolling(r) for r in ROBOTS), STARTUP, "both robots patrolling", f.procs)
         f.up_after = time.monotonic() - started
         yield f
 
@@ -128,9 +99,9 @@ def fleet(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Fleet]:
 def test_the_fleet_patrols_across_hosts(fleet: Fleet) -> None:
     # Robot states reached the control center's host, and the robots run the control
     # center's tasks: the task ids they report are ones the probe saw the control center send.
-    sent = {(r["robot_id"], r["task_id"]) for r in fleet.probe if r["type"] == "PatrolTask"}
+    sent = {(r["robot_id"], r["task_id"]) for r in fleet.seen.rows() if r["type"] == "PatrolTask"}
     for robot in ROBOTS:
-        assert {(robot, s["task_id"]) for s in fleet.states(robot) if s["task_id"]} <= sent
+        assert {(robot, s["task_id"]) for s in fleet.seen.states(robot) if s["task_id"]} <= sent
     center = fleet.log("center").read_text()
     assert all(f"robot {r} joined" in center for r in ROBOTS)
     assert "refused" not in fleet.log("router").read_text()  # the real programs need nothing forbidden
@@ -154,10 +125,10 @@ def test_an_intruder_on_the_network(fleet: Fleet, tmp_path: Path) -> None:
     # With g1_0's certificate: nothing published for others got through, and no fake BMS
     # answered; the real BMS refused the request the intruder could not sign.
     assert found["bms_replies"] == ["bad signature for sender g1_0"]
-    seen = [r for r in fleet.probe if r["t"] >= started]
+    seen = [r for r in fleet.seen.rows() if r["t"] >= started]
     assert not [r for r in seen if r["task_id"] in ("intruder", "intruder-task")]
-    assert fleet.states("g1_1", since=started)[-1]["task_id"] in {  # g1_1 went on with the center's task
-        r["task_id"] for r in fleet.probe if r["type"] == "PatrolTask" and r["robot_id"] == "g1_1"}
+    assert fleet.seen.states("g1_1", since=started)[-1]["task_id"] in {  # g1_1 went on with the center's task
+        r["task_id"] for r in fleet.seen.tasks("g1_1")}
     router = fleet.log("router")
     for refused_link in ("peer sent no certificates", "invalid peer certificate"):  # zenoh's TLS warnings
         assert refused_link in router.read_text()
@@ -175,20 +146,18 @@ ALERTS = 12
 
 
 def test_partition_buffers_alerts_and_delivers_each_once(fleet: Fleet) -> None:
-    state_dir = fleet.logs.parent / "alert_source"
-    state_dir.mkdir()
-    (state_dir / "next_seq").write_text("1001\n")  # ids g1_1-1001 ...: never the agent's own
-    status_file = fleet.logs / "alert_source.jsonl"
+    state_dir = fleet.procs.logs.parent / "alert_source"
+    status_file = fleet.procs.logs / "alert_source.jsonl"
     left_before = fleet.log("center").read_text().count("robot g1_1 left")
     source = fleet.lab.run("g1_1", fleet.log("alert_source"), "-m", "tests.deploy.alert_source", "--robot", "g1_1",
-                           "--state-dir", str(state_dir), "--count", str(ALERTS), "--every", "2.5",
+                           "--state-dir", str(state_dir), "--count", str(ALERTS), "--every", "2.5", "--first-seq", "1001",
                            "--status", str(status_file), "--connect", ROUTER, *identity_flags(fleet.site, "g1_1"))
 
     def status() -> list[dict[str, Any]]:
         return [json.loads(line) for line in status_file.read_text().splitlines()] if status_file.exists() else []
 
     wait_until(lambda: any(s["raised"] >= 2 and s["pending"] == 0 for s in status()), 60.0,
-               "the first alerts receipted", fleet)
+               "the first alerts receipted", fleet.procs)
     cut = time.monotonic()
     fleet.lab.cut("g1_1")
     try:
@@ -196,33 +165,33 @@ def test_partition_buffers_alerts_and_delivers_each_once(fleet: Fleet) -> None:
     finally:
         fleet.lab.mend("g1_1")
     mended = time.monotonic()
-    wait_until(lambda: source.poll() is not None, 120.0, "every alert receipted", fleet)
+    wait_until(lambda: source.poll() is not None, 120.0, "every alert receipted", fleet.procs)
     assert source.returncode == 0, fleet.log("alert_source").read_text()[-3000:]
     done = status()[-1]["t"]
 
     # While cut off, g1_1 kept its alerts (the outbox grew) and g1_0 went on patrolling.
     during = [s for s in status() if cut <= s["t"] <= mended]
     assert max(s["pending"] for s in during) >= 4
-    assert patrolling(fleet, "g1_0", since=cut)
-    assert not fleet.states("g1_1", since=cut + 1.0) or min(s["t"] for s in fleet.states("g1_1", since=cut + 1.0)) > mended
+    assert fleet.seen.patrolling("g1_0", since=cut)
+    assert not fleet.seen.states("g1_1", since=cut + 1.0) or min(s["t"] for s in fleet.seen.states("g1_1", since=cut + 1.0)) > mended
     # Every alert arrived, each exactly once in the control center's database.
-    with sqlite3.connect(fleet.logs.parent / "center.db") as db:
+    with sqlite3.connect(fleet.procs.logs.parent / "center.db") as db:
         stored = [row[0] for row in db.execute("SELECT alert_id FROM alerts WHERE alert_id LIKE 'g1_1-1%'")]
         arrivals = db.execute("SELECT COUNT(*) FROM receipts WHERE alert_id LIKE 'g1_1-1%'").fetchone()[0]
     assert sorted(stored) == [f"g1_1-{1001 + i}" for i in range(ALERTS)]
     # The control center saw g1_1 go and come back and gave it a new task, which g1_1 runs;
     # nothing restarted. (Whether it then walks is the navigator's business, not the network's.)
-    wait_until(lambda: runs_newest_task(fleet, "g1_1", since=mended), 60.0, "g1_1 on a new task", fleet)
+    wait_until(lambda: fleet.seen.runs_newest_task("g1_1", since=mended), 60.0, "g1_1 on a new task", fleet.procs)
     center = fleet.log("center").read_text()
     assert center.count("robot g1_1 left") > left_before
     assert center.rsplit("robot g1_1 left", 1)[1].count("robot g1_1 joined") >= 1
-    assert all(rc is None for rc in fleet.alive().values())
-    back = min(s["t"] for s in fleet.states("g1_1", since=mended))
+    assert all(rc is None for rc in fleet.procs.alive().values())
+    back = min(s["t"] for s in fleet.seen.states("g1_1", since=mended))
     # zenoh 1.10.2 may hand a reconnected client samples under another subscription's key for
     # a few seconds (docs/RELIABILITY.md); the agent's typed subscribers count and drop them.
     mislabelled = fleet.log("g1_1").read_text().count("dropped bad message")
     figures = {"partition_s": PARTITION, "alerts": ALERTS, "stored": len(stored), "arrivals": arrivals,
                "max_pending": max(s["pending"] for s in during), "mislabelled_dropped": mislabelled,
                "state_back_after_s": round(back - mended, 2), "all_receipted_after_s": round(done - mended, 2)}
-    (fleet.logs / "partition.json").write_text(json.dumps(figures))
+    (fleet.procs.logs / "partition.json").write_text(json.dumps(figures))
     print("partition:", figures)
