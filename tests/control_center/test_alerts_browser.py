@@ -1,6 +1,8 @@
 """The alert panel in two real headless Chromium contexts: an alert appears in both, one operator
 acknowledges it, the other browser sees who did, the ack is in SQLite and on the wire; a
-notification then shows in both browsers' incident timeline.
+notification then shows in both browsers' incident timeline. A robot held by a dispatch goal
+shows its goal; one operator resolves the incident, the other browser sees who did, and the
+backup goes back on patrol.
 
 Needs Python playwright and a system Chromium at /usr/bin/chromium; skipped otherwise. It
 never downloads browsers.
@@ -17,8 +19,9 @@ import pytest
 
 from control_center.store import AlertStore
 from shared.keys import Keys
-from shared.messages import Alert, AlertAck, AlertReceipt, Notification
+from shared.messages import Alert, AlertAck, AlertReceipt, IncidentUpdate, Notification
 from shared.transport import DropCounter, put, typed_handler
+from tests.control_center.test_dispatch import BY_DOOR, FINDER, _fire
 
 pytestmark = pytest.mark.slow
 
@@ -114,6 +117,61 @@ def test_two_browsers_see_one_acknowledgement(start_center, connect, free_port, 
         assert [(a.alert_id, a.operator, a.note, a.source) for a in store.acknowledgements()] == [
             ("g1_2-1", "Ada Lovelace", "crew on the way", "web")]
         assert store.incident(receipts[0].incident_id).acknowledged_by == "Ada Lovelace"
+
+
+def test_resolving_in_one_browser_shows_in_the_other_and_frees_the_backup(
+        start_center, connect, make_robot, publish_states, free_port, wait_until, tmp_path):
+    zenoh_port, ui_port, db = free_port(), free_port(), tmp_path / "resolve.db"
+    center = start_center("--mode", "peer", "--listen", f"tcp/127.0.0.1:{zenoh_port}",
+                          "--ui-port", str(ui_port), "--db", str(db))
+    url = center.wait_for_line("control center map:").split(": ", 1)[1].strip()
+    session, keys = connect(zenoh_port), Keys()
+    updates: list[IncidentUpdate] = []
+    sub = session.declare_subscriber(keys.incident("*"), typed_handler(
+        IncidentUpdate, lambda _k, m: updates.append(m), DropCounter()))
+    backup, finder = make_robot(session, keys, "g1_1", BY_DOOR), make_robot(session, keys, "g1_9", FINDER)
+    publish_states([backup, finder])
+    wait_until(lambda: backup.task is not None and finder.task is not None, what="the patrol")
+    put(session, keys.alert("g1_9-1"), _fire("g1_9-1", 2, time.time()))
+    wait_until(lambda: backup.holding is not None, what="a backup dispatched")
+    goal = backup.holding
+    where = f"dispatch at ({goal.goal[0]:.1f}, {goal.goal[1]:.1f})"
+    with sync_api.sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_ARGS)
+        try:
+            pages = []
+            for _ in range(2):
+                page = browser.new_context(viewport={"width": 1000, "height": 800}).new_page()
+                page.goto(url, wait_until="load", timeout=30_000)
+                pages.append(page)
+            for page in pages:  # the alert, and in the fleet table the backup's goal: kind and point
+                page.wait_for_function(
+                    f"() => ['stage 2 fire at the transformer', {where!r}]"
+                    ".every(t => document.body.innerText.includes(t))", timeout=30_000)
+            one, other = pages
+            _input(one, "Operator").fill("Grace Hopper")
+            one.get_by_role("button", name="Resolve incident").click()
+            for page in pages:
+                page.wait_for_function("() => document.body.innerText.includes('resolved by Grace Hopper')",
+                                       timeout=15_000)
+                sync_api.expect(page.get_by_role("button", name="Resolve incident")).to_be_disabled(timeout=15_000)
+                sync_api.expect(page.get_by_role("button", name="Acknowledge")).to_be_disabled(timeout=15_000)
+            # Released, the backup patrols again: its goal leaves the map in both browsers.
+            wait_until(lambda: backup.holding is None and backup.task is not None, what="the backup released")
+            for page in pages:
+                page.wait_for_function(f"() => !document.body.innerText.includes({where!r})", timeout=15_000)
+            other.screenshot(path=str(tmp_path / "resolved.png"))
+        finally:
+            browser.close()
+    sub.undeclare()
+    resolved = [u for u in updates if u.status == "resolved"]
+    assert [(u.incident_id, u.resolved_by) for u in resolved] == [(goal.incident_id, "Grace Hopper")]
+    assert center.stop() == 0
+    with AlertStore(db) as store:
+        inc = store.incident(goal.incident_id)
+        assert (inc.status, inc.resolved_by) == ("resolved", "Grace Hopper") and inc.resolved_at is not None
+        assert [a[1:4] for a in store.operator_actions()] == [("Grace Hopper", "resolve", goal.incident_id)]
+        assert [a.detail.get("reason") for a in store.actions(goal.incident_id)] == [None, "incident resolved"]
 
 
 def _input(page, label: str):
