@@ -121,6 +121,9 @@ class RslVecEnv(VecEnv):
 
 def make_runner(cfg: TrainConfig) -> tuple[OnPolicyRunner, RslVecEnv]:
     torch.manual_seed(cfg.seed)
+    # As many torch threads as physics threads: torch's default (one per core) on a shared
+    # 2-core machine made each PPO update 5x slower than one thread.
+    torch.set_num_threads(cfg.num_threads)
     env = RslVecEnv(G1LeggedEnv(cfg.env_config, seed=cfg.seed), device=cfg.device)
     runner = OnPolicyRunner(env, cfg.runner_config(), log_dir=None, device=cfg.device)
     return runner, env
@@ -231,7 +234,7 @@ def main(argv: list[str] | None = None) -> None:
                    help="resume from LOG_DIR/latest.pt, or from the given checkpoint")
     p.add_argument("--save-interval", type=int, default=d.save_interval)
     p.add_argument("--episode-length", type=float, default=d.episode_length_s, help="s")
-    p.add_argument("--num-threads", type=int, default=d.num_threads, help="physics threads")
+    p.add_argument("--num-threads", type=int, default=d.num_threads, help="physics and torch threads")
     p.add_argument("--max-wall-s", type=float, default=None, help="stop early after this long")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
