@@ -24,11 +24,12 @@ name with --passwords):
   `alert/*` (its alerts, not their receipts or acknowledgements), `notify/*`, its sync tick,
   and holds only its own liveliness tokens; it may query the BMS (`bms/request`);
 - the control center alone publishes tasks, goals, alert receipts and acknowledgements and
-  incidents, and serves and queries the acknowledgement queryable;
+  incidents, and serves and queries the acknowledgement and resolution queryables;
 - the plant (`plant`: the BMS gateway; in simulation fleet.sim, which also stands in for the
   robots' bodies) publishes the robots' sensors, the clock, the simulator's status and the
   BMS state, and alone serves `bms/request`;
-- an operator (`--operator NAME`) may query the BMS and the acknowledgement queryable.
+- an operator (`--operator NAME`) may query the BMS and the acknowledgement and resolution
+  queryables.
 
 The shipped deploy/zenoh/router.json5 is this script's output for
 `--site default g1_0 g1_1 g1_2` (tests/deploy/test_make_site.py keeps it so).
@@ -46,7 +47,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from control_center.alerts import ack_key
+from control_center.alerts import ack_key, resolve_key
 from shared.keys import CONTROL_CENTER, Keys
 from shared.messages import check_id
 
@@ -105,7 +106,8 @@ def shared_rules(keys: Keys) -> dict[str, list[Rule]]:
     """Rules by the group they apply to: "site" (everyone), "robots", CONTROL_CENTER, PLANT, "operators"."""
     site = f"{keys.prefix}/**"
     bms_query = Rule("query the BMS", ("query",), (keys.bms_request,))
-    ack_query = Rule("query the acknowledgement queryable", ("query",), (ack_key(keys),))
+    operator_query = Rule("query the acknowledgement and resolution queryables", ("query",),
+                          (ack_key(keys), resolve_key(keys)))
     return {
         "site": [
             Rule("subscribe to the site", READS, (site,)),
@@ -123,15 +125,16 @@ def shared_rules(keys: Keys) -> dict[str, list[Rule]]:
                   keys.incident("*"), keys.tick_done(CONTROL_CENTER))),
             Rule("the control center takes part in sync ticks", ("liveliness_token",),
                  (keys.sync_participant(CONTROL_CENTER),)),
-            Rule("the control center serves acknowledgements", ("declare_queryable", "reply"), (ack_key(keys),)),
-            ack_query,
+            Rule("the control center serves acknowledgements and resolutions", ("declare_queryable", "reply"),
+                 (ack_key(keys), resolve_key(keys))),
+            operator_query,
         ],
         PLANT: [
             Rule("the plant publishes sensors, clock and BMS state", ("put",),
                  (f"{keys.prefix}/robot/*/sensor/**", keys.clock, keys.sim_status, keys.bms_state)),
             Rule("the plant serves the BMS", ("declare_queryable", "reply"), (keys.bms_request,)),
         ],
-        "operators": [bms_query, ack_query],
+        "operators": [bms_query, operator_query],
     }
 
 

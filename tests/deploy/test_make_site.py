@@ -95,8 +95,8 @@ def test_only_the_key_owners_may_send(acl: dict[str, Any], builder: str) -> None
         assert senders(acl, message, key) == owners, (message, key)
 
 
-def test_the_acknowledgement_queryable(acl: dict[str, Any]) -> None:
-    key = make_site.ack_key(K)
+@pytest.mark.parametrize("key", [make_site.ack_key(K), make_site.resolve_key(K)])
+def test_the_acknowledgement_and_resolution_queryables(acl: dict[str, Any], key: str) -> None:
     assert senders(acl, "declare_queryable", key) == {"control_center"}
     assert senders(acl, "query", key) == {"control_center", *OPERATORS}
 
