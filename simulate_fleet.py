@@ -33,7 +33,8 @@ from shared.transport import TransportConfig, open_session
 
 SCENARIOS = ("patrol", "fire", "thermal", "intruder", "mixed")
 """fleet.scenarios.SCENARIOS (not imported: this launcher imports no wing; a test keeps them equal)."""
-LOCOMOTION = ("kinematic",)
+LOCOMOTION = ("kinematic", "policy")
+"""fleet.locomotion.LOCOMOTION_BACKENDS and robot_agent.action.locomotion.LOCOMOTION_BACKENDS (not imported)."""
 REASONERS = ("planner", "rule", "llm")
 """robot_agent.agent.REASONERS (not imported, as SCENARIOS)."""
 STOP_GRACE_S = 4.0
@@ -174,7 +175,7 @@ def children(args: argparse.Namespace, endpoint: str, run_dir: Path, personnel: 
     agents = [Child(rid, ["-m", "robot_agent", "--id", rid, *common, "--facility", args.facility,
                           "--seed", str(args.seed + i), "--state-dir", str(run_dir / rid),
                           "--reasoner", args.reasoner, "--bms-keys", str(run_dir / rid / BMS_KEYS),
-                          *perception, *sync])
+                          "--locomotion", args.locomotion, *perception, *sync])
               for i, rid in enumerate(robot_ids(args))]
     return [Child("control_center", center), *agents, Child("fleet.sim", sim)]
 

@@ -1,10 +1,11 @@
 """Locomotion backends: how a velocity command becomes robot motion in the plant.
 
 `Locomotion` is the interface the simulator loop drives; `make_locomotion(name, ...)` builds
-a backend. The one backend so far is `kinematic`: the base follows the command within the
+a backend. `kinematic` (the default): the base follows the command within the
 G1's speed and acceleration limits, the legs play the kinematic gait, and a move that would
 make the robot penetrate a wall, a machine or another robot is rejected (the robot stops and a
-collision is counted), so a robot never passes through anything.
+collision is counted), so a robot never passes through anything. `policy` (fleet/dynamics.py):
+full G1 dynamics driven by PD targets from the agent's locomotion policy.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from shared.g1 import (
     G1_STANDING_HEIGHT,
 )
 
-LOCOMOTION_BACKENDS = ("kinematic",)
+LOCOMOTION_BACKENDS = ("kinematic", "policy")
 
 
 @dataclass(frozen=True)
@@ -94,6 +95,18 @@ class Locomotion(ABC):
     @abstractmethod
     def distance(self, robot: str) -> float:
         """Planar distance the robot's base has travelled so far, metres."""
+
+    def fallen(self, robot: str) -> bool:
+        """The robot lies fallen now (a kinematic robot never falls)."""
+        return False
+
+    def falls(self, robot: str) -> int:
+        """Falls so far."""
+        return 0
+
+    def resets(self, robot: str) -> int:
+        """Times the simulator stood the fallen robot up so far."""
+        return 0
 
 
 @dataclass(frozen=True)
@@ -290,7 +303,7 @@ def make_locomotion(name: str, world: World, data: mujoco.MjData, *,
         name: one of LOCOMOTION_BACKENDS.
         world: the compiled plant.
         data: the MjData the backend writes robot state into.
-        rng: randomness (initial gait phases).
+        rng: randomness (the kinematic gait's initial phases; the policy backend draws none).
         kinematic: settings of the kinematic backend; None takes the defaults.
 
     Raises:
@@ -298,4 +311,8 @@ def make_locomotion(name: str, world: World, data: mujoco.MjData, *,
     """
     if name == "kinematic":
         return KinematicLocomotion(world, data, kinematic, rng)
+    if name == "policy":
+        from fleet.dynamics import DynamicsLocomotion  # it builds on this module's interface
+
+        return DynamicsLocomotion(world, data)
     raise ValueError(f"unknown locomotion backend {name!r} (known: {list(LOCOMOTION_BACKENDS)})")

@@ -7,7 +7,9 @@ One control tick (1 / --control-rate seconds) goes:
   3. in --sync, wait until every sync participant has sent TickDone for this tick;
      in real time, sleep until the tick's wall-clock deadline;
   4. apply each robot's latest VelocityCommand (zero once it is older than 0.5 s of fleet
-     time: the watchdog) and advance the locomotion by one tick.
+     time: the watchdog) and advance the locomotion by one tick. With `--locomotion policy`
+     the robots are full-dynamics G1s instead (fleet/dynamics.py): the tick's physics runs at
+     200 Hz and every 20 ms exchanges LowState and LowCmd with the agents (fleet/low_level.py).
 So what a participant sends while handling tick n moves the robots before tick n+1.
 Stamps are simulation seconds from 0 under --sync and Unix time (start time plus simulation
 time) otherwise.
@@ -40,6 +42,7 @@ from fleet.bms import DEFAULT_MAX_SKEW_S, Actuators, AuditLog, Bms, BmsNode, def
 from fleet.hazards.groundtruth import GroundTruth, ground_truth
 from fleet.hazards.manager import Hazards
 from fleet.locomotion import LOCOMOTION_BACKENDS, make_locomotion
+from fleet.low_level import LowLevelLink
 from fleet.scenarios import SCENARIOS, make_scenario
 from fleet.sensors import CameraConfig, RgbdCamera, odometry
 from fleet.thermal import SegmentationCamera, ThermalCamera, ThermalConfig
@@ -49,6 +52,7 @@ from shared.clock import TickBarrier
 from shared.codec import encode
 from shared.facility import Facility, FacilityError, load_facility
 from shared.keys import DEFAULT_SITE, Keys
+from shared.locomotion_policy import PHYSICS_DT
 from shared.messages import (
     ClockTick,
     Pose2D,
@@ -135,6 +139,8 @@ class SimConfig:
     """Probability that each actuator the scenario's hazards call for fails (fleet/scenarios.py)."""
     battery: BatteryConfig = field(default_factory=BatteryConfig)
     """Every robot's battery and the docks' chargers (fleet/battery.py)."""
+    pushes: tuple[tuple[str, float, float, float], ...] = ()
+    """(robot id, simulated s, fx N, fy N): horizontal pushes on a policy robot's pelvis, 0.2 s each."""
 
     @property
     def robot_ids(self) -> list[str]:
@@ -188,6 +194,8 @@ class Simulator:
         self.data = mujoco.MjData(self.world.model)
         rng = np.random.default_rng(config.seed)
         self.locomotion = make_locomotion(config.locomotion, self.world, self.data, rng=rng)
+        for rid, at, fx, fy in config.pushes:
+            self.locomotion.push(rid, at, (fx, fy))  # parse_args allows --push with policy only
         docks = [d.position for d in facility.docks]
         self.batteries = {rid: Battery(config.battery, docks, self.locomotion.distance(rid))
                           for rid in self.locomotion.robot_ids}
@@ -353,7 +361,8 @@ class Simulator:
             s = self.locomotion.state(rid)
             out.append(RobotSimStats(robot_id=rid, collisions=self.locomotion.collisions(rid),
                                      distance=self.locomotion.distance(rid),
-                                     pose=Pose2D(x=s.x, y=s.y, yaw=s.yaw)))
+                                     pose=Pose2D(x=s.x, y=s.y, yaw=s.yaw), falls=self.locomotion.falls(rid),
+                                     resets=self.locomotion.resets(rid), fallen=self.locomotion.fallen(rid)))
         return out
 
     def close(self) -> None:
@@ -470,6 +479,10 @@ def run(config: SimConfig, transport: TransportConfig, stop: threading.Event) ->
         with open_session(transport) as session:
             node = SimNode(sim, session, keys, lossless=config.sync, bms=_bms(sim, config))
             barrier = TickBarrier(session, keys) if config.sync else None
+            link = (LowLevelLink(session, keys, sim.locomotion, lambda t: sim.stamp0 + t,
+                                 (lambda: barrier.participants) if barrier is not None else None, node.drops,
+                                 sync_timeout=COMMAND_WAIT_S)
+                    if config.locomotion == "policy" else None)
             try:
                 cameras = (f"{config.camera.width}x{config.camera.height} at "
                            f"{config.control_rate / config.camera_every:g} Hz" if config.cameras else "off")
@@ -481,13 +494,16 @@ def run(config: SimConfig, transport: TransportConfig, stop: threading.Event) ->
                 if barrier is not None:
                     if not _wait_participants(barrier, config, stop):
                         return EXIT_NO_PARTICIPANTS
-                    if not node.wait_subscribers(SUBSCRIBER_WAIT_S):
+                    if not (node.wait_subscribers(SUBSCRIBER_WAIT_S)
+                            and (link is None or link.wait_subscribers(SUBSCRIBER_WAIT_S))):
                         log.warning("some robots' sensor topics have no subscriber after %.0f s",
                                     SUBSCRIBER_WAIT_S)
                 _loop(sim, node, barrier, stop)
                 log.info("stopped at tick %d (t=%.2f s); bad messages dropped: %d",
                          sim.tick, sim.sim_time, node.drops.count + (barrier.drops.count if barrier else 0))
             finally:
+                if link is not None:
+                    link.close()
                 if barrier is not None:
                     barrier.close()
                 node.close()
@@ -630,6 +646,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="batteries charge K times faster than on a G1's charger (~2 h from empty)")
     p.add_argument("--battery-initial", type=float, default=1.0, metavar="LEVEL",
                    help="every robot's state of charge at the start, 0..1")
+    p.add_argument("--push", nargs=4, action="append", default=[], metavar=("ROBOT", "T", "FX", "FY"),
+                   help="--locomotion policy: push ROBOT's pelvis with (FX, FY) N for 0.2 s from "
+                        "simulated second T (repeatable)")
     add_transport_args(p)
     return p
 
@@ -676,6 +695,7 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[SimConfig, TransportC
     except FacilityError as exc:
         p.error(f"--facility: {exc}")
     _check_bms_args(p, a, facility)
+    pushes = _check_pushes(p, a)
     try:
         battery = BatteryConfig(drain_scale=a.battery_drain_scale, charge_scale=a.battery_charge_scale,
                                 initial=a.battery_initial)
@@ -693,8 +713,38 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[SimConfig, TransportC
         locomotion=a.locomotion, g1_model=a.g1_model, thermal=not a.no_thermal,
         thermal_rate=a.thermal_rate, scenario=a.scenario, truth=a.truth, bms_keys=a.bms_keys,
         bms_audit=a.bms_audit, bms_max_skew=a.bms_max_skew, actuator_faults=tuple(a.actuator_fault),
-        actuator_fault_rate=a.actuator_fault_rate, battery=battery)
+        actuator_fault_rate=a.actuator_fault_rate, battery=battery, pushes=pushes)
     return config, transport
+
+
+MAX_PUSH_N = 2000.0
+"""Largest --push force, N."""
+
+
+def _check_pushes(p: argparse.ArgumentParser, a: argparse.Namespace) -> tuple[tuple[str, float, float, float], ...]:
+    """The --push flags, validated; exits with a usage error on a bad one (or on a bad
+    --control-rate for the policy backend, whose ticks are whole 5 ms physics steps)."""
+    if a.locomotion == "policy":
+        steps = 1.0 / (a.control_rate * PHYSICS_DT)
+        if abs(steps - round(steps)) > 1e-6:
+            p.error(f"--locomotion policy needs a --control-rate whose tick is a whole number of "
+                    f"{PHYSICS_DT * 1000:g} ms physics steps (e.g. 20, 25, 40, 50), got {a.control_rate}")
+    pushes = []
+    robots = {f"{a.robot_prefix}{i}" for i in range(a.robots)}
+    for robot, at, fx, fy in a.push:
+        if a.locomotion != "policy":
+            p.error("--push needs --locomotion policy (kinematic robots do not fall)")
+        if robot not in robots:
+            p.error(f"--push {robot}: no such robot (robots: {', '.join(sorted(robots))})")
+        try:
+            t, force = float(at), (float(fx), float(fy))
+        except ValueError:
+            p.error(f"--push {robot} {at} {fx} {fy}: T, FX and FY must be numbers")
+        if not (math.isfinite(t) and t >= 0 and all(math.isfinite(f) for f in force)
+                and math.hypot(*force) <= MAX_PUSH_N):
+            p.error(f"--push {robot} {at} {fx} {fy}: T must be >= 0 s and the force at most {MAX_PUSH_N:g} N")
+        pushes.append((robot, t, *force))
+    return tuple(pushes)
 
 
 def _check_bms_args(p: argparse.ArgumentParser, a: argparse.Namespace, facility: Facility) -> None:

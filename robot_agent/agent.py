@@ -24,7 +24,8 @@ import zenoh
 from robot_agent.action.actuation import BmsClient
 from robot_agent.action.alerts import AlertSender, default_state_dir
 from robot_agent.action.legs import Intent, Legs
-from robot_agent.action.locomotion import make_locomotion
+from robot_agent.action.locomotion import LOCOMOTION_BACKENDS, make_locomotion
+from robot_agent.action.policy_locomotion import DEFAULT_POLICY, load_policy
 from robot_agent.adapters import LegsMobility, NoBms, ZenohComms
 from robot_agent.decision.context import Percepts, ToolContext
 from robot_agent.decision.fire_zones import FireZones
@@ -84,6 +85,8 @@ LOOK_SETTLE_S = 0.2
 """A thermal frame for a look at a valve is taken at least this long after the turn ended."""
 KEEP_OUT = "keep_out"
 """The legs' owner while the robot walks out of a closed zone."""
+FALL_SEVERITY = 0.4
+"""A fallen robot's alert: it is out of service, but no hazard to people (below dispatch's 0.5)."""
 
 
 @dataclass(frozen=True)
@@ -100,7 +103,8 @@ class AgentConfig:
         state_rate: RobotState publishing rate, Hz.
         grid_resolution: planning grid cell size, metres.
         inflation_margin: clearance kept beyond the body radius by the global planner, metres.
-        locomotion: locomotion backend name.
+        locomotion: locomotion backend name, one of LOCOMOTION_BACKENDS.
+        policy: the `policy` backend's exported policy file; None: the committed one.
         state_dir: the alert sequence number and outbox; None: ~/.cache/safeguard/{robot_id}.
         perception: run the hazard detectors on each RGB-D frame.
         personnel_db: the personnel database (SQLite) people are recognised against; None:
@@ -127,6 +131,7 @@ class AgentConfig:
     grid_resolution: float = 0.1
     inflation_margin: float = 0.15
     locomotion: str = "kinematic"
+    policy: str | None = None
     state_dir: str | None = None
     perception: bool = True
     personnel_db: str | None = None
@@ -242,7 +247,9 @@ class Agent:
         self.patrol = Patrol(facility)
         self.held = HeldGoal(config.robot_id)
         """The control center's goal (perimeter post, backup post, dock), held over the patrol."""
-        self.locomotion = make_locomotion(config.locomotion, session, keys, rid)
+        self.locomotion = make_locomotion(config.locomotion, session, keys, rid, config.policy)
+        self._down = False
+        """The robot lies fallen (policy backend): it reports mode "fallen" and waits to be stood up."""
         self.alerts = AlertSender(session, keys, rid, state_dir=config.state_dir)
         self.watch = HazardWatch(facility, rid, utc_offset_h=config.utc_offset_h)
         self.perception, self._personnel = None, None
@@ -337,6 +344,11 @@ class Agent:
             return
         pose = (odom.pose.x, odom.pose.y, odom.pose.yaw)
         velocity = (odom.twist.vx, odom.twist.vy, odom.twist.wz)
+        if self._watch_fall(odom, now):
+            self.locomotion.command(0.0, 0.0, 0.0, now)  # nothing to walk on until stood up
+            if tick.tick % self._state_every == 0:
+                self._publish_state(odom, now)
+            return
         self.fire_zones.take_in(now)
         looked = None
         if frame is not None and frame.stamp > self._last_frame_stamp:
@@ -348,6 +360,21 @@ class Agent:
         self.locomotion.command(*self._drive(pose, velocity, now), now)
         if tick.tick % self._state_every == 0:
             self._publish_state(odom, now)
+
+    def _watch_fall(self, odom: Odometry, now: float) -> bool:
+        """Whether the robot lies fallen; alert when it has just fallen."""
+        down = self.locomotion.fallen(odom.z)
+        if down and not self._down:
+            x, y = odom.pose.x, odom.pose.y
+            summary = f"{self.config.robot_id} fell at ({x:.1f}, {y:.1f}) and waits to be stood up"
+            log.warning("%s", summary)
+            self.alerts.raise_alert("robot_fall", (x, y, odom.z), stamp=now, severity=FALL_SEVERITY,
+                                    summary=summary, trace=["IMU tilted or pelvis low: fallen", summary])
+        elif self._down and not down:
+            log.info("standing again at (%.1f, %.1f)", odom.pose.x, odom.pose.y)
+            self.legs.release()  # re-plan from where it stands now
+        self._down = down
+        return down
 
     def _sense(self, frame: RgbdFrame, now: float,
                pose: tuple[float, float, float]) -> tuple[float, list[Sighting]] | None:
@@ -495,7 +522,8 @@ class Agent:
         self._state_pub.put(encode(RobotState(
             robot_id=self.config.robot_id, stamp=now,
             pose=Pose2D(x=odom.pose.x, y=odom.pose.y, yaw=odom.pose.yaw),
-            twist=self.locomotion.last, mode="dispatched" if responding else "patrol" if goal else "idle",
+            twist=self.locomotion.last,
+            mode="fallen" if self._down else "dispatched" if responding else "patrol" if goal else "idle",
             task_id=held.task_id if held is not None else self.patrol.task_id,
             goal_checkpoint=goal.id if goal else "",
             path=[(round(float(x), 2), round(float(y), 2)) for x, y in path],
@@ -505,6 +533,7 @@ class Agent:
 
     def close(self) -> None:
         self.locomotion.command(0.0, 0.0, 0.0, 0.0)
+        self.locomotion.close()
         self.responder.close()
         self.alerts.close()
         if self.bms is not None:
@@ -535,7 +564,11 @@ def parse_args(argv: list[str] | None = None) -> tuple[AgentConfig, argparse.Nam
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--sync", action="store_true", help="follow the simulator's ticks")
     p.add_argument("--control-rate", type=float, default=20.0, help="Hz")
-    p.add_argument("--locomotion", choices=("kinematic",), default="kinematic")
+    p.add_argument("--locomotion", choices=LOCOMOTION_BACKENDS, default="kinematic",
+                   help="kinematic: velocity commands to the body's own walker; policy: run the "
+                        "locomotion policy on the body's LowState and send LowCmd PD targets")
+    p.add_argument("--policy", default=None, metavar="PATH.npz",
+                   help=f"--locomotion policy: the exported policy (default {DEFAULT_POLICY})")
     p.add_argument("--state-dir", default=None, help="alert outbox and sequence (default ~/.cache/safeguard/ID)")
     p.add_argument("--no-perception", action="store_true", help="do not run the hazard detectors")
     p.add_argument("--personnel-db", default=None, help="personnel database (SQLite) to recognise people against")
@@ -574,10 +607,18 @@ def parse_args(argv: list[str] | None = None) -> tuple[AgentConfig, argparse.Nam
             key_of(args.bms_keys, args.id)
         except KeyFileError as exc:
             p.error(f"--bms-keys: {exc}")
+    if args.policy is not None and args.locomotion != "policy":
+        p.error("--policy needs --locomotion policy")
+    if args.locomotion == "policy":
+        try:
+            load_policy(args.policy or DEFAULT_POLICY)
+        except ValueError as exc:
+            p.error(f"--policy: {exc}")
     if args.llm_api_key_env and not args.llm_api_key_env.isidentifier():
         p.error(f"--llm-api-key-env {args.llm_api_key_env!r} is not an environment variable name")
     config = AgentConfig(robot_id=args.id, facility=args.facility, site=args.site, seed=args.seed,
                          sync=args.sync, control_rate=args.control_rate, locomotion=args.locomotion,
+                         policy=args.policy,
                          state_dir=args.state_dir, perception=not args.no_perception,
                          personnel_db=args.personnel_db, utc_offset_h=args.utc_offset,
                          yolo_onnx=args.yolo_onnx, reasoner=args.reasoner, bms_keys=args.bms_keys,

@@ -37,12 +37,16 @@ class Keys:
         return self._robot_or_wild(robot_id, "state")
 
     def sensor(self, robot_id: str, kind: str) -> str:
-        if kind not in ("rgbd", "thermal", "odom"):
+        if kind not in ("rgbd", "thermal", "odom", "lowstate"):
             raise ValueError(f"unknown sensor kind {kind!r}")
         return self._robot_or_wild(robot_id, "sensor", kind)
 
     def cmd_vel(self, robot_id: str = "*") -> str:
         return self._robot_or_wild(robot_id, "cmd", "vel")
+
+    def cmd_low(self, robot_id: str = "*") -> str:
+        """The agent's LowCmd (PD targets) for its robot's motor drivers."""
+        return self._robot_or_wild(robot_id, "cmd", "low")
 
     def task(self, robot_id: str = "*") -> str:
         return self._robot_or_wild(robot_id, "task")

@@ -10,6 +10,7 @@ from __future__ import annotations
 import re
 
 from shared.codec import bounded, message
+from shared.g1 import G1_JOINT_NAMES, G1_JOINT_RANGES, G1_NUM_JOINTS
 
 ID_PATTERN = re.compile(r"^[A-Za-z0-9_\-]{1,48}$")
 """Ids become key-expression chunks, so they exclude '/', '*', '$', '?', '#' and spaces."""
@@ -98,6 +99,91 @@ class Odometry:
 
     def __post_init__(self) -> None:
         check_id(self.robot_id, "robot_id")
+
+
+LOW_MAX_Q = 10.0
+"""rad, largest joint position a LowState may report (the G1's limits are within +-3.1)."""
+LOW_MAX_QD = 1000.0
+"""rad/s, largest joint or gyro rate a LowState may report."""
+LOW_MAX_KP = 1000.0
+"""N m / rad, largest stiffness a LowCmd may ask for (the policy contract's stiffest is 200)."""
+LOW_MAX_KD = 100.0
+"""N m s / rad, largest damping a LowCmd may ask for."""
+
+
+def _check_joint_vector(values: tuple[float, ...], what: str, lo: float, hi: float) -> None:
+    """Raise ValueError unless `values` holds one finite number per G1 joint within [lo, hi]."""
+    if len(values) != G1_NUM_JOINTS:
+        raise ValueError(f"{what} has {len(values)} values, expected {G1_NUM_JOINTS} (shared.g1 order)")
+    bad = [i for i, v in enumerate(values) if not lo <= v <= hi]  # NaN fails both comparisons
+    if bad:
+        raise ValueError(f"{what}[{bad[0]}] = {values[bad[0]]!r} outside {lo} .. {hi}")
+
+
+@message
+class LowState:
+    """The body's joint states and IMU at 50 Hz (`robot/{id}/sensor/lowstate`), like Unitree's LowState.
+
+    Published by the plant in `--locomotion policy` runs (the G1's motor bus on hardware); the
+    agent's policy answers each with one LowCmd carrying the same stamp.
+
+    Attributes:
+        robot_id: the robot.
+        stamp: fleet time of the measurement (a multiple of 0.02 s under --sync).
+        q: joint positions, rad, 29 values in `shared.g1.G1_JOINT_NAMES` order.
+        qd: joint velocities, rad/s, same order.
+        imu_quat: pelvis orientation in the facility frame, unit quaternion (w, x, y, z).
+        imu_gyro: pelvis angular velocity, rad/s, body frame.
+    """
+
+    robot_id: str
+    stamp: float = bounded(lo=0.0)
+    q: tuple[float, ...] = bounded(max_len=G1_NUM_JOINTS)
+    qd: tuple[float, ...] = bounded(max_len=G1_NUM_JOINTS)
+    imu_quat: tuple[float, float, float, float]
+    imu_gyro: tuple[float, float, float]
+
+    def __post_init__(self) -> None:
+        check_id(self.robot_id, "robot_id")
+        _check_joint_vector(self.q, "q", -LOW_MAX_Q, LOW_MAX_Q)
+        _check_joint_vector(self.qd, "qd", -LOW_MAX_QD, LOW_MAX_QD)
+        norm = sum(c * c for c in self.imu_quat) ** 0.5
+        if not abs(norm - 1.0) <= 1e-3:
+            raise ValueError(f"imu_quat has norm {norm!r}, expected a unit quaternion")
+        if not all(abs(w) <= LOW_MAX_QD for w in self.imu_gyro):
+            raise ValueError(f"imu_gyro {self.imu_gyro!r} outside +-{LOW_MAX_QD} rad/s")
+
+
+@message
+class LowCmd:
+    """The agent's motor command for every joint (`robot/{id}/cmd/low`), like Unitree's LowCmd.
+
+    The motor drivers apply tau = kp * (q - q_joint) - kd * qd_joint at physics rate, clamped
+    to the joint's torque limit (`shared.g1.G1_JOINT_TORQUE_LIMITS`), until the next command.
+
+    Attributes:
+        robot_id: the robot commanded.
+        stamp: the stamp of the LowState this command answers, fleet time.
+        q: position targets, rad, 29 values in `shared.g1.G1_JOINT_NAMES` order, each within
+            its joint's range (`shared.g1.G1_JOINT_RANGES`).
+        kp: stiffness per joint, N m / rad, 0 .. LOW_MAX_KP.
+        kd: damping per joint, N m s / rad, 0 .. LOW_MAX_KD.
+    """
+
+    robot_id: str
+    stamp: float = bounded(lo=0.0)
+    q: tuple[float, ...] = bounded(max_len=G1_NUM_JOINTS)
+    kp: tuple[float, ...] = bounded(max_len=G1_NUM_JOINTS)
+    kd: tuple[float, ...] = bounded(max_len=G1_NUM_JOINTS)
+
+    def __post_init__(self) -> None:
+        check_id(self.robot_id, "robot_id")
+        _check_joint_vector(self.q, "q", -LOW_MAX_Q, LOW_MAX_Q)
+        outside = [n for n, v, (lo, hi) in zip(G1_JOINT_NAMES, self.q, G1_JOINT_RANGES) if not lo <= v <= hi]
+        if outside:
+            raise ValueError(f"q targets outside their joint's range: {outside[:3]}")
+        _check_joint_vector(self.kp, "kp", 0.0, LOW_MAX_KP)
+        _check_joint_vector(self.kd, "kd", 0.0, LOW_MAX_KD)
 
 
 @message
@@ -293,12 +379,26 @@ class TickDone:
 
 @message
 class RobotSimStats:
-    """Ground-truth counters the simulator keeps per robot (for reports and scoring only)."""
+    """Ground-truth counters the simulator keeps per robot (for reports and scoring only).
+
+    Attributes:
+        robot_id: the robot.
+        collisions: moves stopped by contact (kinematic) or contacts begun with an obstacle or
+            another robot (policy).
+        distance: planar distance the base travelled, metres.
+        pose: the true base pose.
+        falls: times the robot fell (pelvis low or tilted; `--locomotion policy` only).
+        resets: times the simulator stood a fallen robot up again.
+        fallen: the robot lies fallen now.
+    """
 
     robot_id: str
     collisions: int = bounded(0, lo=0)
     distance: float = bounded(0.0, lo=0.0)
     pose: Pose2D
+    falls: int = bounded(0, lo=0)
+    resets: int = bounded(0, lo=0)
+    fallen: bool = False
 
     def __post_init__(self) -> None:
         check_id(self.robot_id, "robot_id")
@@ -323,7 +423,8 @@ class SimStatus:
     finished: bool = False
 
 
-HAZARDS = ("fire", "smoke", "thermal", "intruder", "fall", "other")
+HAZARDS = ("fire", "smoke", "thermal", "intruder", "fall", "robot_fall", "other")
+"""`fall`: a person fell; `robot_fall`: the alerting robot itself fell (it lies until stood up)."""
 INCIDENT_STATUSES = ("open", "acknowledged", "escalated", "resolved")
 MAX_EVIDENCE_BYTES = 512 * 1024
 MAX_THERMAL_PIXELS = 640 * 512

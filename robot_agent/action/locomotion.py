@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Protocol
 
 import zenoh
@@ -13,11 +14,23 @@ from shared.messages import Twist2D, VelocityCommand
 from shared.transport import declare_publisher
 
 
+LOCOMOTION_BACKENDS = ("kinematic", "policy")
+
+
 class Locomotion(Protocol):
     """Takes body-frame velocity commands (vx, vy in m/s, wz in rad/s)."""
 
+    last: Twist2D
+    """The last velocity commanded, as clamped."""
+
     def command(self, vx: float, vy: float, wz: float, stamp: float) -> None:
         """Ask the body to walk at this velocity until the next command."""
+
+    def fallen(self, pelvis_z: float) -> bool:
+        """Whether the robot is down, given the odometry's pelvis height (m)."""
+
+    def close(self) -> None:
+        """Release what the backend declared."""
 
 
 class VelocityLocomotion:
@@ -38,9 +51,30 @@ class VelocityLocomotion:
         )
         self._publisher.put(encode(VelocityCommand(robot_id=self._robot_id, stamp=stamp, twist=self.last)))
 
+    def fallen(self, pelvis_z: float) -> bool:
+        """Never: the body's own controller keeps it up (the simulator's kinematic walker cannot fall)."""
+        return False
 
-def make_locomotion(name: str, session: zenoh.Session, keys: Keys, robot_id: str) -> Locomotion:
-    """The locomotion backend by name."""
+    def close(self) -> None:
+        self._publisher.undeclare()
+
+
+def make_locomotion(name: str, session: zenoh.Session, keys: Keys, robot_id: str,
+                    policy: str | Path | None = None) -> Locomotion:
+    """The locomotion backend by name.
+
+    Args:
+        name: one of LOCOMOTION_BACKENDS.
+        session, keys, robot_id: the agent's wire and robot.
+        policy: `policy` backend: the exported policy file (default: the committed one).
+
+    Raises:
+        ValueError: for an unknown backend or an unusable policy file.
+    """
     if name == "kinematic":
         return VelocityLocomotion(session, keys, robot_id)
-    raise ValueError(f"unknown locomotion backend {name!r} (available: kinematic)")
+    if name == "policy":
+        from robot_agent.action.policy_locomotion import DEFAULT_POLICY, PolicyLocomotion, load_policy
+
+        return PolicyLocomotion(session, keys, robot_id, load_policy(policy or DEFAULT_POLICY))
+    raise ValueError(f"unknown locomotion backend {name!r} (available: {', '.join(LOCOMOTION_BACKENDS)})")

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 from shared import codec, messages  # noqa: F401 - importing messages registers them
 from shared.codec import MAX_MESSAGE_BYTES, WireError, decode, encode, message_types
+from shared.g1 import G1_JOINT_NAMES, G1_JOINT_RANGES
 
 
 def _strategy(hint: typing.Any, bounds: codec.Bounds | None) -> st.SearchStrategy:
@@ -58,7 +59,28 @@ def _message_strategy(cls: type) -> st.SearchStrategy:
                           fx=st.just(100.0), fy=st.just(100.0), cx=st.just(32.0), cy=st.just(24.0))
         return small.flatmap(lambda k: st.builds(cls, **{
             **fields, "intrinsics": st.just(k), "centikelvin": st.just(b"\x10\x6b" * (k.width * k.height))}))
+    if cls in (messages.LowState, messages.LowCmd):
+        return _low_level_strategy(cls)
     return st.builds(cls, **fields)
+
+
+def _joints(lo: float, hi: float) -> st.SearchStrategy:
+    return st.tuples(*(st.floats(lo, hi) for _ in G1_JOINT_NAMES))
+
+
+def _low_level_strategy(cls: type) -> st.SearchStrategy:
+    """29 joint values in range, a unit quaternion: what the motor bus carries."""
+    robot = st.from_regex(messages.ID_PATTERN, fullmatch=True)
+    stamp = st.floats(0.0, 1e6)
+    if cls is messages.LowCmd:
+        targets = st.tuples(*(st.floats(lo, hi) for lo, hi in G1_JOINT_RANGES))
+        return st.builds(cls, robot_id=robot, stamp=stamp, q=targets, kp=_joints(0.0, messages.LOW_MAX_KP),
+                         kd=_joints(0.0, messages.LOW_MAX_KD))
+    quat = st.tuples(*(st.floats(-1.0, 1.0) for _ in range(4))).filter(
+        lambda v: sum(c * c for c in v) > 0.01).map(lambda v: tuple(c / sum(x * x for x in v) ** 0.5 for c in v))
+    gyro = st.tuples(*(st.floats(-messages.LOW_MAX_QD, messages.LOW_MAX_QD) for _ in range(3)))
+    return st.builds(cls, robot_id=robot, stamp=stamp, q=_joints(-messages.LOW_MAX_Q, messages.LOW_MAX_Q),
+                     qd=_joints(-messages.LOW_MAX_QD, messages.LOW_MAX_QD), imu_quat=quat, imu_gyro=gyro)
 
 
 ALL = sorted(message_types().items())
