@@ -124,7 +124,6 @@ class PolicyLocomotion:
             log.warning("dropped LowState for %s on %s", state.robot_id, key)
             self.drops.count += 1
             return
-        start = time.perf_counter()
         with self._lock:
             twist = self._twist
             tilted = float(lp.projected_gravity(np.asarray(state.imu_quat))[2]) > FALL_GRAVITY_Z
@@ -138,10 +137,11 @@ class PolicyLocomotion:
             if tilted:
                 q, kp, kd = G1_DEFAULT_JOINT_POS, (0.0,) * G1_NUM_JOINTS, lp.KD  # no stiffness: q is moot
             else:
+                start = time.perf_counter()
                 targets = self._runtime.step((twist.vx, twist.vy, twist.wz), state.q, state.qd,
                                              state.imu_quat, state.imu_gyro)
+                self.timer.add(time.perf_counter() - start)
                 q, kp, kd = tuple(targets.q.tolist()), tuple(targets.kp.tolist()), tuple(targets.kd.tolist())
-            self.timer.add(time.perf_counter() - start)
         self._pub.put(encode(LowCmd(robot_id=self._robot_id, stamp=state.stamp, q=q, kp=kp, kd=kd)))
 
     def close(self) -> None:
