@@ -31,7 +31,7 @@ from control_center.store import DEFAULT_DB, AlertStore, StoreError
 from shared.facility import FacilityError
 from shared.keys import DEFAULT_SITE, Keys
 from shared.messages import NOTIFY_CHANNELS
-from shared.transport import add_transport_args, open_session, transport_from_args
+from shared.transport import DropCounter, add_transport_args, open_session, transport_from_args
 
 DEFAULT_CENTER = "tcp/127.0.0.1:7447"
 """Where `ack` and `resolve` look for a running control center when given no --connect."""
@@ -266,6 +266,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"control center ready: zenoh {config.transport.mode} on {endpoints}, "
               f"{'sync' if config.sync else 'real-time'} clock", flush=True)
         center.run(stop)
+    print(f"control center stopped; bad messages dropped: {DropCounter.total}", flush=True)
     return 0
 
 

@@ -663,4 +663,5 @@ def main(argv: list[str] | None = None) -> int:
         finally:
             clock.close()
             agent.close()
+            log.info("agent %s stopped; bad messages dropped: %d", config.robot_id, DropCounter.total)
     return 0

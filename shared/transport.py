@@ -127,13 +127,20 @@ def open_session(config: TransportConfig) -> zenoh.Session:
 
 
 class DropCounter:
-    """Counts messages dropped for failing validation, by key prefix."""
+    """Counts messages dropped for failing validation, by key prefix.
+
+    `DropCounter.total` counts the drops of every counter in the process: what a process
+    reports when it stops.
+    """
+
+    total = 0
 
     def __init__(self) -> None:
         self.count = 0
 
     def drop(self, key: str, error: WireError) -> None:
         self.count += 1
+        DropCounter.total += 1
         log.warning("dropped bad message on %s: %s", key, error)
 
 

@@ -11,9 +11,11 @@ SIGTERM still stops everything cleanly. The unit tests pin the codec's side of t
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import random
+import re
 import signal
 import subprocess
 import sys
@@ -29,6 +31,7 @@ import zenoh
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
+from control_center.alerts import ack_key, resolve_key
 from control_center.registry import FleetRegistry
 from shared.codec import WireError, decode, encode
 from shared.keys import Keys
@@ -36,15 +39,23 @@ from shared.messages import (
     Alert,
     AlertAck,
     AlertReceipt,
+    BmsReply,
+    BmsRequest,
+    BmsState,
     CameraIntrinsics,
     CheckpointVisit,
     ClockTick,
+    GoalTask,
+    IntruderSighting,
+    Notification,
     Odometry,
     PatrolTask,
     Pose2D,
     RgbdFrame,
     RobotState,
+    ThermalFrame,
     TickDone,
+    TraceStep,
     Twist2D,
     VelocityCommand,
 )
@@ -91,6 +102,19 @@ _MINIMAL = {
     AlertReceipt: lambda rid: AlertReceipt(alert_id=f"{rid}-1", incident_id="inc-00001", stamp=5.0),
     AlertAck: lambda rid: AlertAck(alert_id=f"{rid}-1", incident_id="inc-00001", stamp=5.0,
                                    operator="op"),
+    ThermalFrame: lambda rid: ThermalFrame(robot_id=rid, stamp=5.0, intrinsics=CameraIntrinsics(
+        width=4, height=3, fx=2.0, fy=2.0, cx=2.0, cy=1.5), camera_position=(0.0, 0.0, 1.2),
+        camera_rotation=(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0), centikelvin=b"\x10\x75" * 12),
+    GoalTask: lambda rid: GoalTask(robot_id=rid, task_id="goal-1", stamp=5.0, kind="perimeter", goal=(1.0, 2.0),
+                                   face=(2.0, 2.0)),
+    TraceStep: lambda rid: TraceStep(robot_id=rid, response_id=f"{rid}-1", step=1, stamp=5.0, reasoner="planner",
+                                     tool="perception_fire_smoke"),
+    IntruderSighting: lambda rid: IntruderSighting(robot_id=rid, alert_id=f"{rid}-1", zone="zone_a", stamp=5.0,
+                                                   position=(1.0, 1.0)),
+    Notification: lambda rid: Notification(robot_id=rid, channel="security", alert_id=f"{rid}-1", stamp=5.0),
+    BmsState: lambda rid: BmsState(stamp=5.0),
+    BmsRequest: lambda rid: BmsRequest(request_id=f"{rid}-r1", sender=rid, action="isolate_power",
+                                       target="circuit_a", stamp=5.0, signature="00"),
 }
 
 
@@ -99,12 +123,15 @@ def _subscribed_keys() -> list[tuple[str, type]]:
     out: list[tuple[str, type]] = []
     for rid in (*ROBOTS, "ghost", "g1_9"):
         out += [(KEYS.state(rid), RobotState), (KEYS.sensor(rid, "odom"), Odometry),
-                (KEYS.sensor(rid, "rgbd"), RgbdFrame), (KEYS.cmd_vel(rid), VelocityCommand),
-                (KEYS.task(rid), PatrolTask), (KEYS.checkpoint(rid), CheckpointVisit)]
+                (KEYS.sensor(rid, "rgbd"), RgbdFrame), (KEYS.sensor(rid, "thermal"), ThermalFrame),
+                (KEYS.cmd_vel(rid), VelocityCommand), (KEYS.task(rid), PatrolTask), (KEYS.goal(rid), GoalTask),
+                (KEYS.checkpoint(rid), CheckpointVisit), (KEYS.trace(rid), TraceStep),
+                (KEYS.intruder(rid), IntruderSighting)]
     for aid in ("g1_0-1", "g1_1-7", "nobody-3"):
         out += [(KEYS.alert(aid), Alert), (KEYS.alert_receipt(aid), AlertReceipt),
                 (KEYS.alert_ack(aid), AlertAck)]
-    out += [(KEYS.clock, ClockTick)]
+    out += [(KEYS.notify(channel), Notification) for channel in ("security", "operators", "nobody")]
+    out += [(KEYS.clock, ClockTick), (KEYS.bms_state, BmsState)]
     out += [(KEYS.tick_done(p), TickDone) for p in (*ROBOTS, "control_center")]
     return out
 
@@ -413,6 +440,46 @@ def _storm(session: zenoh.Session, deadline: float, thrown: Counter, rejected: C
     throw()
 
 
+QUERIES = 60
+"""Hostile queries thrown at each queryable (the BMS, the control center's ack and resolve)."""
+JSON_HOSTILE = st.one_of(
+    st.binary(max_size=512), st.sampled_from([b"", b"null", b"[]", b"{", b'"x"', b"1e999", b"\xff\xfe"]),
+    st.dictionaries(st.sampled_from(["alert_id", "incident_id", "operator", "note", "x"]),
+                    HOSTILE_SCALARS | st.sampled_from(BAD_IDS) | st.just(_nest(900)), max_size=4).map(
+        lambda d: json.dumps(d, default=repr).encode()),
+    st.integers(70_000, 2_000_000).map(lambda n: json.dumps({"alert_id": "x" * n, "operator": "op"}).encode()),
+)
+
+
+def _query_storm(session: zenoh.Session) -> Counter:
+    """QUERIES hostile queries at each queryable: each must be answered, and refused (BMS
+    actions need a signature; no alert or incident the payloads name exists)."""
+    answered: Counter = Counter()
+    for key, name in [(KEYS.bms_request, "bms"), (ack_key(KEYS), "ack"), (resolve_key(KEYS), "resolve")]:
+        payloads = hostile(key, BmsRequest, "g1_0").map(lambda p: _payload(p[1])) if name == "bms" else JSON_HOSTILE
+        settings(max_examples=QUERIES, deadline=None, database=None, phases=[Phase.generate],
+                 suppress_health_check=list(HealthCheck))(given(payloads)(_asker(session, key, name, answered)))()
+    return answered
+
+
+def _asker(session: zenoh.Session, key: str, name: str, answered: Counter) -> Callable[[bytes], None]:
+    def ask(payload: bytes) -> None:
+        replies = [r.ok.payload.to_bytes() for r in session.get(key, payload=payload, timeout=10.0) if r.ok]
+        assert len(replies) == 1, (name, payload[:200], replies)
+        if name == "bms":
+            reply = decode(replies[0], BmsReply)
+            try:
+                status = decode(payload, BmsRequest).action == "status"
+            except WireError:
+                status = False
+            assert reply.ok == status, (payload[:200], reply)
+        else:
+            assert json.loads(replies[0])["ok"] is False, (name, payload[:200], replies[0][:200])
+        answered[name] += 1
+
+    return ask
+
+
 @pytest.mark.slow
 def test_fleet_survives_a_storm_of_hostile_messages(tmp_path: Path) -> None:
     ep = endpoint(free_port())
@@ -435,6 +502,9 @@ def test_fleet_survives_a_storm_of_hostile_messages(tmp_path: Path) -> None:
         _storm(session, time.monotonic() + STORM_S, thrown, rejected)
         print(f"thrown per category: {dict(thrown)}; keys zenoh refused: {dict(rejected)}")
         assert sum(thrown.values()) >= 200
+        answered = _query_storm(session)
+        print(f"hostile queries answered and refused: {dict(answered)}")
+        assert answered == {"bms": QUERIES, "ack": QUERIES, "resolve": QUERIES}
 
         # Nobody died.
         assert proc.poll() is None, out.text()[-5000:]
@@ -489,6 +559,8 @@ def test_fleet_survives_a_storm_of_hostile_messages(tmp_path: Path) -> None:
         }
         for who, tag in tags.items():
             assert any(tag in line for line in drops), (who, drops[:5], drops[-5:])
+        for family in ("/sensor/thermal", "/goal", "/trace", "/intruder", "/notify/", "/bms/state"):
+            assert any(f"on {KEYS.prefix}/" in line and family in line for line in drops), family
         print(f"drops logged: {len(drops)}; "
               + ", ".join(f"{who} {sum(tag in line for line in drops)}" for who, tag in tags.items()))
         # No exception may escape a subscriber.
@@ -509,5 +581,10 @@ def test_fleet_survives_a_storm_of_hostile_messages(tmp_path: Path) -> None:
     (tmp_path / "fleet.log").write_text(out.text())
     print(f"fleet output: {tmp_path / 'fleet.log'}")
     assert proc.returncode == 0, out.text()[-5000:]
-    assert "bad messages dropped" in out.text()
+    # Each process reports its count when it stops, and each one counted some.
+    totals = re.findall(r"(agent \S+|control center|fleet.sim: stopped at tick).*bad messages dropped: (\d+)", out.text())
+    print(f"drop totals reported: {totals}")
+    assert sorted(who.split(":")[0] for who, _ in totals) == sorted(
+        ["control center", "fleet.sim", *(f"agent {rid}" for rid in ROBOTS)])
+    assert all(int(n) > 0 for _, n in totals), totals
     assert _processes_mentioning(ep) == {}

@@ -1,0 +1,138 @@
+"""Load: N headless robot agents, the plant and the control center under an alert storm.
+
+One site of deploy/make_site.py on loopback (tests/deploy/local_site.py: mutual TLS and
+access control on), with `fleet.sim --robots N --no-cameras --no-thermal`, `python -m
+robot_agent --no-perception` per robot and one headless control center. Once every robot
+patrols, `senders` processes (tests/deploy/alert_source.py, each a client with the
+certificate of the first of its robots; robots may publish any alert) raise `rate` alerts
+per second in all, every robot's share through its own real AlertSender, for `seconds`
+seconds, then pump until every alert is receipted. Meanwhile the resident memory (VmRSS) of
+every process is sampled from /proc each `sample_s` seconds.
+
+What it returns (`run_load`), JSON-ready: the alerts raised, stored (rows in the control
+center's database) and lost; how long the outboxes took to drain after the storm; each
+process's peak RSS (VmHWM) and its growth over the storm (the highest RSS in the storm's
+second half less the highest in its first half); the robot states the probe saw per robot
+and second during the storm; and which processes were still alive at the end.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import subprocess
+import time
+from pathlib import Path
+from typing import Any
+
+from bench.procfs import proc_status
+from tests.deploy.fleet import wait_until
+from tests.deploy.local_site import LocalSite
+from tests.support.procs import stop
+
+MIB = 1024.0
+"""KiB per MiB (/proc reports KiB)."""
+FIRST_SEQ = 1000
+"""The storm's alert ids: ROBOT-1000 and up."""
+
+
+def _status(path: Path) -> list[dict[str, Any]]:
+    """A sender's status lines: {"t", "raised", "pending"} at each change."""
+    return [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
+
+
+def _raised(path: Path) -> int:
+    lines = _status(path)
+    return lines[-1]["raised"] if lines else 0
+
+
+def _drain_s(paths: list[Path]) -> float:
+    """Seconds from the storm's last alert raised to its last one receipted, over all senders."""
+    raised, done = [], []
+    for path in paths:
+        lines = _status(path)
+        raised.append(next(line["t"] for line in lines if line["raised"] == lines[-1]["raised"]))
+        done.append(lines[-1]["t"])
+    return max(done) - max(raised)
+
+
+def _growth(samples: list[tuple[float, int]], start: float, end: float) -> float:
+    """Highest RSS in [mid, end] less the highest in [start, mid], in MiB."""
+    mid = (start + end) / 2
+    first = [rss for t, rss in samples if start <= t < mid]
+    second = [rss for t, rss in samples if mid <= t <= end]
+    return (max(second) - max(first)) / MIB if first and second else float("nan")
+
+
+def run_load(root: Path, robots: int, seconds: float, rate: float, senders: int = 4, sample_s: float = 1.0,
+             startup: float = 300.0, drain: float = 180.0) -> dict[str, Any]:
+    """Run the fleet of `robots` under `rate` alerts/s for `seconds` s; see the module docstring."""
+    ids = [f"g1_{i}" for i in range(robots)]
+    site = LocalSite(root, ids)
+    storm: dict[str, subprocess.Popen] = {}
+    samples: dict[str, list[tuple[float, int]]] = {}
+    try:
+        started = time.monotonic()
+        site.start_router()
+        site.start_plant("--no-cameras", "--no-thermal")
+        site.start_center()
+        site.start_probe()
+        for robot in ids:
+            site.start_agent(robot, "--no-perception")
+        wait_until(lambda: all(site.seen.patrolling(r) for r in ids), startup, "every robot patrolling", site.procs)
+        up_after = time.monotonic() - started
+
+        groups = [ids[k::senders] for k in range(min(senders, robots))]
+        per_robot = max(1, round(seconds * rate / robots))
+        for k, group in enumerate(groups):
+            name = f"storm{k}"
+            site.run(name, group[0], "-m", "tests.deploy.alert_source", *(a for r in group for a in ("--robot", r)),
+                     "--state-dir", str(root / "storm"), "--first-seq", str(FIRST_SEQ), "--count", str(per_robot),
+                     "--every", str(robots / rate), "--status", str(root / f"{name}.jsonl"))
+            storm[name] = site.procs.remove(name)  # each exits once its alerts are receipted
+        storm_start = time.monotonic()
+        raised_all = per_robot * robots
+        storm_end = None
+        deadline = storm_start + seconds + drain + 60.0
+        while time.monotonic() < deadline and any(p.poll() is None for p in storm.values()):
+            now = time.monotonic()
+            for name, proc in {**site.procs.running, **storm}.items():
+                rss = proc_status(proc.pid).get("VmRSS")
+                if rss is not None:
+                    samples.setdefault(name, []).append((now, rss))
+            if storm_end is None and sum(_raised(root / f"{n}.jsonl") for n in storm) >= raised_all:
+                storm_end = now
+            dead = {n: rc for n, rc in site.procs.alive().items() if rc is not None}
+            assert not dead, f"processes died under load: {dead}"
+            time.sleep(sample_s)
+        peaks = {name: proc_status(p.pid).get("VmHWM", 0) / MIB for name, p in site.procs.running.items()}
+        alive = {name: rc is None for name, rc in site.procs.alive().items()}
+        storm_rc = {name: p.poll() for name, p in storm.items()}
+        storm_end = storm_end or time.monotonic()
+        window = storm_end - storm_start
+        states = {r: len(site.seen.states(r, storm_start)) - len(site.seen.states(r, storm_end)) for r in ids}
+        with sqlite3.connect(site.db) as db:
+            rows = [r[0] for r in db.execute("SELECT alert_id FROM alerts")]
+        wanted = {f"{r}-{FIRST_SEQ + i}" for r in ids for i in range(per_robot)}
+        stored = [a for a in rows if a in wanted]
+        drops = {name: site.procs.log(name).read_text(errors="replace").count("dropped bad message")
+                 for name in site.procs.running}
+    finally:
+        for proc in storm.values():
+            stop(proc)
+        site.close()
+    return {
+        "robots": robots, "seconds": seconds, "rate": rate, "senders": len(storm), "up_after_s": round(up_after, 1),
+        "alerts": {"raised": raised_all, "stored": len(stored), "distinct": len(set(stored)),
+                   "lost": len(wanted - set(stored)), "storm_s": round(window, 1),
+                   "achieved_rate": round(raised_all / window, 2) if window > 0 else None,
+                   "drained_after_storm_s": round(_drain_s([root / f"{n}.jsonl" for n in storm]), 2),
+                   "senders_rc": storm_rc},
+        "memory_mib": {name: {"peak": round(peaks.get(name, 0.0), 1),
+                              "growth": round(_growth(s, storm_start, storm_end), 1)}
+                       for name, s in samples.items() if name in peaks},
+        "states_per_robot_s": {"min": round(min(states.values()) / window, 2) if window > 0 else None,
+                               "max": round(max(states.values()) / window, 2) if window > 0 else None},
+        "bad_messages_dropped": drops,
+        "alive": alive,
+    }
