@@ -24,11 +24,20 @@ class ProbeLog:
     """What the probe wrote to `path`: robot states and tasks, with monotonic times."""
 
     path: Path
+    _rows: list[dict[str, Any]] = field(default_factory=list)
+    _read: int = 0
+    """Bytes of the file parsed so far (each call reads only what was appended since)."""
 
     def rows(self) -> list[dict[str, Any]]:
         if not self.path.exists():
             return []
-        return [json.loads(line) for line in self.path.read_text().splitlines() if line.endswith("}")]
+        with open(self.path, "rb") as f:
+            f.seek(self._read)
+            new = f.read()
+        complete = new[:new.rfind(b"\n") + 1]  # a line being written stays for the next call
+        self._read += len(complete)
+        self._rows += [json.loads(line) for line in complete.splitlines() if line.endswith(b"}")]
+        return list(self._rows)
 
     def states(self, robot: str, since: float = 0.0) -> list[dict[str, Any]]:
         return [r for r in self.rows() if r["type"] == "RobotState" and r["robot_id"] == robot and r["t"] >= since]

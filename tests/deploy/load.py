@@ -3,22 +3,26 @@
 One site of deploy/make_site.py on loopback (tests/deploy/local_site.py: mutual TLS and
 access control on), with `fleet.sim --robots N --no-cameras --no-thermal`, `python -m
 robot_agent --no-perception` per robot and one headless control center. Once every robot
-patrols, `senders` processes (tests/deploy/alert_source.py, each a client with the
-certificate of the first of its robots; robots may publish any alert) raise `rate` alerts
-per second in all, every robot's share through its own real AlertSender, for `seconds`
-seconds, then pump until every alert is receipted. Meanwhile the resident memory (VmRSS) of
-every process is sampled from /proc each `sample_s` seconds.
+runs a task from the control center and walks it (or `patrol_wait` s have passed),
+`senders` processes (tests/deploy/alert_source.py, each a client with the certificate of
+the first of its robots; robots may publish any alert) raise `rate` alerts per second in
+all, every robot's share through its own real AlertSender, for `seconds` seconds, then pump
+until every alert is receipted. Meanwhile the resident memory (VmRSS) of every process is
+sampled from /proc each `sample_s` seconds.
 
 What it returns (`run_load`), JSON-ready: the alerts raised, stored (rows in the control
 center's database) and lost; how long the outboxes took to drain after the storm; each
 process's peak RSS (VmHWM) and its growth over the storm (the highest RSS in the storm's
 second half less the highest in its first half); the robot states the probe saw per robot
-and second during the storm; and which processes were still alive at the end.
+and second during the storm, how many robots patrolled (moved under a task) during it and how
+often the control center lost one; and which processes were still alive at the end.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
+import re
 import sqlite3
 import subprocess
 import time
@@ -56,6 +60,17 @@ def _drain_s(paths: list[Path]) -> float:
     return max(done) - max(raised)
 
 
+def _runs_a_task(site: LocalSite, robot: str) -> bool:
+    """The robot reports a task id the control center sent it."""
+    sent = {t["task_id"] for t in site.seen.tasks(robot)}
+    return any(s["task_id"] in sent for s in site.seen.states(robot))
+
+
+def _left(site: LocalSite) -> int:
+    """How often the control center has found a robot gone (no state for 5 s, or its token lost)."""
+    return len(re.findall(r"robot \S+ left", site.procs.log("center").read_text(errors="replace")))
+
+
 def _growth(samples: list[tuple[float, int]], start: float, end: float) -> float:
     """Highest RSS in [mid, end] less the highest in [start, mid], in MiB."""
     mid = (start + end) / 2
@@ -65,8 +80,12 @@ def _growth(samples: list[tuple[float, int]], start: float, end: float) -> float
 
 
 def run_load(root: Path, robots: int, seconds: float, rate: float, senders: int = 4, sample_s: float = 1.0,
-             startup: float = 300.0, drain: float = 180.0) -> dict[str, Any]:
-    """Run the fleet of `robots` under `rate` alerts/s for `seconds` s; see the module docstring."""
+             startup: float = 300.0, patrol_wait: float = 120.0, drain: float = 180.0,
+             agent_args: tuple[str, ...] = ()) -> dict[str, Any]:
+    """Run the fleet of `robots` under `rate` alerts/s for `seconds` s; see the module docstring.
+
+    `agent_args` go to every `python -m robot_agent`.
+    """
     ids = [f"g1_{i}" for i in range(robots)]
     site = LocalSite(root, ids)
     storm: dict[str, subprocess.Popen] = {}
@@ -78,9 +97,16 @@ def run_load(root: Path, robots: int, seconds: float, rate: float, senders: int 
         site.start_center()
         site.start_probe()
         for robot in ids:
-            site.start_agent(robot, "--no-perception")
-        wait_until(lambda: all(site.seen.patrolling(r) for r in ids), startup, "every robot patrolling", site.procs)
+            site.start_agent(robot, "--no-perception", *agent_args)
+        wait_until(lambda: all(_runs_a_task(site, r) for r in ids), startup, "every robot on a task", site.procs)
+        # Then, for at most patrol_wait s, until every robot walks its patrol (a starved
+        # agent may never; the storm goes on regardless and the figures say so).
+        with contextlib.suppress(AssertionError):
+            wait_until(lambda: all(site.seen.patrolling(r) for r in ids), patrol_wait, "every robot patrolling",
+                       site.procs)
+        patrolling_at_start = sum(site.seen.patrolling(r) for r in ids)
         up_after = time.monotonic() - started
+        left_before = _left(site)
 
         groups = [ids[k::senders] for k in range(min(senders, robots))]
         per_robot = max(1, round(seconds * rate / robots))
@@ -111,6 +137,8 @@ def run_load(root: Path, robots: int, seconds: float, rate: float, senders: int 
         storm_end = storm_end or time.monotonic()
         window = storm_end - storm_start
         states = {r: len(site.seen.states(r, storm_start)) - len(site.seen.states(r, storm_end)) for r in ids}
+        patrolling = sum(site.seen.patrolling(r, storm_start) for r in ids)
+        left = _left(site) - left_before
         with sqlite3.connect(site.db) as db:
             rows = [r[0] for r in db.execute("SELECT alert_id FROM alerts")]
         wanted = {f"{r}-{FIRST_SEQ + i}" for r in ids for i in range(per_robot)}
@@ -131,6 +159,8 @@ def run_load(root: Path, robots: int, seconds: float, rate: float, senders: int 
         "memory_mib": {name: {"peak": round(peaks.get(name, 0.0), 1),
                               "growth": round(_growth(s, storm_start, storm_end), 1)}
                        for name, s in samples.items() if name in peaks},
+        "robots_patrolling": {"at_start": patrolling_at_start, "during_storm": patrolling},
+        "robots_lost_by_the_center": left,
         "states_per_robot_s": {"min": round(min(states.values()) / window, 2) if window > 0 else None,
                                "max": round(max(states.values()) / window, 2) if window > 0 else None},
         "bad_messages_dropped": drops,

@@ -31,6 +31,8 @@ def test_five_agents_under_an_alert_storm_lose_nothing(tmp_path: Path) -> None:
     assert set(alerts["senders_rc"].values()) == {0}
     assert all(result["alive"].values()), result["alive"]
     assert result["states_per_robot_s"]["min"] > 0  # every robot kept reporting through the storm
+    assert result["robots_patrolling"]["at_start"] == 5
+    assert result["robots_lost_by_the_center"] == 0
     assert not any(result["bad_messages_dropped"].values()), result["bad_messages_dropped"]
     for name, mem in result["memory_mib"].items():
         assert mem["growth"] <= GROWTH_MIB, (name, mem)

@@ -13,6 +13,7 @@ made (not root, no iproute2).
 
 from __future__ import annotations
 
+import functools
 import json
 import shutil
 import sqlite3
@@ -47,7 +48,7 @@ class Fleet:
     up_after: float = 0.0
     """Seconds from starting the router to both robots patrolling."""
 
-    @property
+    @functools.cached_property
     def seen(self) -> ProbeLog:
         return ProbeLog(self.procs.logs / "probe.jsonl")
 
