@@ -5,7 +5,9 @@
     the map (playwright, never `playwright install`), and N Alerts published one at a time
     from this process, each with a unique summary; each is timed from just before the put
     until `document.body.innerText` contains the summary (page.wait_for_function, polled
-    every animation frame). One warm-up alert is not counted. The server's share: until the
+    every animation frame); with --gap S each waits S seconds after the one before is shown
+    (a browser done drawing, as between alerts at human rates; 0: back to back, the browser
+    still drawing the previous alert's hazard marker). One warm-up alert is not counted. The server's share: until the
     viser websocket frame carrying the summary reaches the page (playwright's framereceived,
     zstd-decoded; an upper bound: playwright hands events over while it waits).
 (b) Storm: a headless control center with a temp DB, and --sender-procs subprocesses (this
@@ -19,7 +21,7 @@
     on the map counting the viser websocket frames it receives per second (what the browser
     actually gets: each frame carries scene/GUI updates). Measured with no robots too.
 
-    python bench/bench_alerts.py [--alerts 30] [--rate 1000] [--duration 10] [--json PATH]
+    python bench/bench_alerts.py [--alerts 30] [--gap 0] [--rate 1000] [--duration 10] [--json PATH]
 """
 
 from __future__ import annotations
@@ -142,7 +144,7 @@ def _viser_frame(payload: bytes) -> bytes:
         return b""
 
 
-def bench_latency(n: int, tmp: Path) -> dict[str, Any]:
+def bench_latency(n: int, tmp: Path, gap: float = 0.0) -> dict[str, Any]:
     from playwright.sync_api import sync_playwright
 
     from shared.keys import Keys
@@ -167,6 +169,7 @@ def bench_latency(n: int, tmp: Path) -> dict[str, Any]:
                 summary = f"bench alert {k} {os.urandom(4).hex()}"
                 alert = Alert(alert_id=f"g1_9-{k + 1}", robot_id="g1_9", stamp=time.time(), hazard="fire",
                               severity=0.5, stage=1, position=(5.0 + k, 20.0, 0.5), summary=summary)
+                time.sleep(gap)
                 t0 = time.perf_counter()
                 put(session, keys.alert(alert.alert_id), alert)
                 page.wait_for_function(f"() => document.body.innerText.includes({json.dumps(summary)})",
@@ -181,7 +184,7 @@ def bench_latency(n: int, tmp: Path) -> dict[str, Any]:
             browser.close()
     finally:
         center.stop()
-    return {"n": len(samples), "median_ms": statistics.median(samples), "p95_ms": _pct(samples, 0.95),
+    return {"n": len(samples), "gap_s": gap, "median_ms": statistics.median(samples), "p95_ms": _pct(samples, 0.95),
             "min_ms": min(samples), "max_ms": max(samples),
             "to_websocket_n": len(wire), "to_websocket_median_ms": statistics.median(wire) if wire else None,
             "to_websocket_p95_ms": _pct(wire, 0.95) if wire else None}
@@ -365,6 +368,7 @@ def report(res: dict[str, Any]) -> str:
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--alerts", type=int, default=30)
+    ap.add_argument("--gap", type=float, default=0.0, help="latency: seconds between one alert shown and the next sent")
     ap.add_argument("--robots", type=int, default=20)
     ap.add_argument("--rate", type=float, default=1000.0, help="storm alerts/s in all (or states/s per robot)")
     ap.add_argument("--duration", type=float, default=10.0)
@@ -393,7 +397,7 @@ def main(argv: list[str] | None = None) -> None:
     with tempfile.TemporaryDirectory(prefix="bench_alerts_") as d:
         tmp = Path(d)
         if "latency" in only:
-            res["latency"] = bench_latency(args.alerts, tmp)
+            res["latency"] = bench_latency(args.alerts, tmp, args.gap)
             print("latency", json.dumps(res["latency"]), flush=True)
         if "storm" in only:
             res["storm"] = bench_storm(args.robots, args.rate, args.duration, tmp, args.sender_procs, args.drain)

@@ -379,7 +379,7 @@ class AlertService:
                 return stored.incident_id if stored else incident.incident_id
             log.info("alert %s (%s, %.2f, robot %s) filed under %s%s", alert.alert_id, alert.hazard,
                      alert.severity, alert.robot_id, incident.incident_id, " (new)" if new else "")
-            self._receipt(alert.alert_id, incident.incident_id, now)
+            self._receipt(alert.alert_id, incident.incident_id, now, stored=True)
             self._publish_incident(incident)
             self._filed.append((alert, incident.incident_id))
             return incident.incident_id
@@ -485,8 +485,9 @@ class AlertService:
 
     # ------------------------------------------------------------- publishing
 
-    def _receipt(self, alert_id: str, incident_id: str, now: float) -> None:
-        self.store.add_receipt(alert_id, incident_id, now)
+    def _receipt(self, alert_id: str, incident_id: str, now: float, *, stored: bool = False) -> None:
+        if not stored:  # a new alert's receipt row was written with it
+            self.store.add_receipt(alert_id, incident_id, now)
         if self.session is not None:
             put(self.session, self.keys.alert_receipt(alert_id),
                 AlertReceipt(alert_id=alert_id, incident_id=incident_id, stamp=now))

@@ -350,7 +350,8 @@ class AlertStore:
             db.execute("UPDATE alerts SET copies = copies + 1 WHERE alert_id = ?", (alert_id,))
 
     def add_alert(self, alert: Alert, incident: IncidentRow, received: float, new_incident: bool) -> bool:
-        """Store a new alert and its incident's new state together; False if already stored."""
+        """Store a new alert, its incident's new state and the receipt about to go out together
+        (one commit, one fsync); False if already stored."""
         with self._tx() as db:
             if db.execute("SELECT 1 FROM alerts WHERE alert_id = ?", (alert.alert_id,)).fetchone():
                 return False
@@ -361,6 +362,8 @@ class AlertStore:
                 (alert.alert_id, alert.robot_id, alert.stamp, alert.hazard, alert.severity, alert.stage,
                  *alert.position, alert.summary, alert.rgb_jpeg, alert.thermal_jpeg, json.dumps(list(alert.trace)),
                  incident.incident_id, received))
+            db.execute("INSERT INTO receipts (alert_id, incident_id, stamp) VALUES (?,?,?)",
+                       (alert.alert_id, incident.incident_id, received))
             if new_incident:
                 _audit(db, received, "incident_opened", {"incident_id": incident.incident_id,
                                                          "hazard": incident.hazard})

@@ -72,6 +72,10 @@ EVIDENCE_WIDTH = 240
 ALERTS_GAP = 0.05
 """Seconds between two alert-panel updates at least: an alert storm costs the map 20 views a
 second, not one per alert; a lone alert goes out at once."""
+SCENE_AFTER_PANEL = 0.03
+"""Seconds the scene waits after a panel update, so that the two reach the browser in separate
+websocket frames: viser's client applies a frame of GUI messages as it arrives, but one that
+also holds scene nodes only at its next 3D frame (hundreds of ms with software WebGL)."""
 GOAL_RADIUS = 0.45
 OperatorCallback = Callable[[str, str, str], AckResult]
 """(alert or incident id, operator, note) -> the outcome."""
@@ -134,6 +138,7 @@ class _WebMapState:
     alerts_source: Callable[[], AlertsView] | None = None
     alerts_dirty: bool = False
     shown_alerts: AlertsView | None = None
+    hazards_shown: AlertsView | None = None
     on_ack: OperatorCallback | None = None
     on_resolve: OperatorCallback | None = None
     lock: threading.Lock = field(default_factory=threading.Lock)
@@ -246,10 +251,14 @@ class WebMap:
                     if alerts is not st.shown_alerts:
                         self._render_alerts(alerts)
                         st.shown_alerts, next_alerts = alerts, now + ALERTS_GAP
+                        next_scene = max(next_scene, now + SCENE_AFTER_PANEL)
                 snapshot, now = st.pending, time.monotonic()
-                if snapshot is not None and snapshot is not st.shown and now >= next_scene:
-                    self._render(snapshot)
-                    st.shown, next_scene = snapshot, now + self._period
+                if now >= next_scene and (snapshot is not st.shown or st.shown_alerts is not st.hazards_shown):
+                    if snapshot is not None:
+                        self._render(snapshot)
+                    if st.shown_alerts is not None:
+                        self._render_hazards(st.shown_alerts)
+                    st.shown, st.hazards_shown, next_scene = snapshot, st.shown_alerts, now + self._period
             except (RuntimeError, ValueError) as exc:  # a closing server, a bad value
                 log.warning("web map update failed: %s", exc)
 
@@ -377,6 +386,10 @@ class WebMap:
             timeline = timeline_markdown(view)
             if st.timeline is not None and st.timeline.content != timeline:
                 st.timeline.content = timeline
+
+    def _render_hazards(self, view: AlertsView) -> None:
+        st = self._state
+        with st.server.atomic():
             live = {i.incident_id for i in view.incidents}
             for gone in sorted(set(st.hazards) - live):
                 nodes = st.hazards.pop(gone)

@@ -1,7 +1,7 @@
 """The run report: what `simulate_fleet.py --report` writes, recorded from the wire alone.
 
 `RunRecorder` listens to a site like any third party would and summarises the run: robots and
-their patrols, alerts with their receipts, and one record per incident with the robots'
+their patrols, alerts with their receipts, the goals the control center issued, and one record per incident with the robots'
 responses (their ReAct trace steps, the time they spent walking, what they said), the people
 they notified, their intruder sightings and the operators' acknowledgements; the plant's BMS
 changes are listed beside them. In sync mode every field is a function of the seed, so two
@@ -30,6 +30,7 @@ from shared.messages import (
     BmsState,
     CheckpointVisit,
     ClockTick,
+    GoalTask,
     IncidentUpdate,
     IntruderSighting,
     Notification,
@@ -39,7 +40,7 @@ from shared.messages import (
     TraceStep,
 )
 
-REPORT_SCHEMA = "safeguard.report/2"
+REPORT_SCHEMA = "safeguard.report/3"
 MOVING_SPEED = 0.05
 """m/s: a robot whose commanded speed (RobotState.twist) exceeds this is walking."""
 TRACK_EVERY_S = 1.0
@@ -47,7 +48,8 @@ TRACK_EVERY_S = 1.0
 
 DECODED: dict[str, tuple[type, ...]] = {
     "robot.checkpoint": (CheckpointVisit,), "robot.state": (RobotState,), "robot.trace": (TraceStep,),
-    "robot.speech": (Speech,), "robot.intruder": (IntruderSighting,), "sim.status": (SimStatus,),
+    "robot.speech": (Speech,), "robot.intruder": (IntruderSighting,), "robot.goal": (GoalTask,),
+    "sim.status": (SimStatus,),
     "sim.clock": (ClockTick,), "alert": (Alert, AlertReceipt, AlertAck), "incident": (IncidentUpdate,),
     "notify": (Notification,), "bms": (BmsState,),
 }
@@ -102,6 +104,8 @@ class RunRecorder:
         """The first receipt of each alert."""
         self.acks: dict[str, AlertAck] = {}
         """The first acknowledgement of each alert."""
+        self.goals: dict[str, GoalTask] = {}
+        """By task id: the first copy of each goal (the control center re-sends it until taken)."""
         self.incidents: dict[str, IncidentUpdate] = {}
         """The latest update of each incident."""
         self.steps: dict[tuple[str, str, int], TraceStep] = {}
@@ -152,6 +156,8 @@ class RunRecorder:
             self.receipts.setdefault(msg.alert_id, msg)
         elif isinstance(msg, AlertAck):
             self.acks.setdefault(msg.alert_id, msg)
+        elif isinstance(msg, GoalTask):
+            self.goals.setdefault(msg.task_id, msg)
         elif isinstance(msg, IncidentUpdate):
             last = self.incidents.get(msg.incident_id)
             if last is None or msg.stamp >= last.stamp:
@@ -217,6 +223,7 @@ class RunRecorder:
                 "checkpoints": self._checkpoints(t0),
                 "collisions": sum(r.collisions for r in (status.robots if status else [])),
                 "alerts": self._alerts(t0),
+                "goals": self._goals(t0),
                 "incidents": _Incidents(self, t0, end).build(),
                 "bms": [{"time": round(s - t0, 3), "kind": k[0], "id": k[1], "field": k[2], "value": v}
                         for s, k, v in sorted(self.bms_changes, key=lambda c: (c[0], c[1]))],
@@ -254,6 +261,13 @@ class RunRecorder:
                         "received": round(receipt.stamp - t0, 3) if receipt else None,
                         "incident": receipt.incident_id if receipt else None})
         return out
+
+    def _goals(self, t0: float) -> list[dict[str, Any]]:
+        return [{"robot": g.robot_id, "kind": g.kind, "time": round(g.stamp - t0, 3),
+                 "point": [round(g.goal[0], 2), round(g.goal[1], 2)], "face": [round(g.face[0], 2), round(g.face[1], 2)],
+                 "incident": g.incident_id or None, "until": round(g.until - t0, 3) if g.until > 0 else None,
+                 "task": g.task_id}
+                for g in sorted(self.goals.values(), key=lambda g: (g.stamp, g.robot_id, g.task_id))]
 
     def close(self) -> None:
         self._sub.undeclare()

@@ -18,6 +18,7 @@ from shared.messages import (
     BmsState,
     CircuitState,
     ClockTick,
+    GoalTask,
     IncidentUpdate,
     IntruderSighting,
     Notification,
@@ -56,7 +57,8 @@ def _step(step: int, stamp: float, tool: str, elapsed: float, done: bool = False
 
 def _script(session: zenoh.Session) -> None:
     """An intruder incident: alert, receipt, response with a walk and a challenge, notifications,
-    sightings, acknowledgement, BMS changes; plus an alert nobody filed and some bad messages."""
+    sightings, acknowledgement, BMS changes, a perimeter guard's goal (re-sent) and a backup's;
+    plus an alert nobody filed and some bad messages."""
     put(session, KEYS.clock, ClockTick(tick=0, stamp=T0, sync=True))
     time.sleep(0.1)
     put(session, KEYS.bms_state, _bms(T0))
@@ -85,6 +87,14 @@ def _script(session: zenoh.Session) -> None:
     for t in (3.0, 4.0, 11.0):
         put(session, KEYS.intruder("g1_0"), IntruderSighting(robot_id="g1_0", alert_id="g1_0-1", zone="cage",
                                                              stamp=T0 + t, position=(8.0 + t / 10, 2.0)))
+    guard = GoalTask(robot_id="g1_1", task_id="perimeter-0001-1-g1_1", stamp=T0 + 3.5, kind="perimeter",
+                     goal=(7.123, 4.0), face=(8.0, 3.0), incident_id="inc-00001")
+    for _ in range(2):  # re-sent until the robot reports it: kept once
+        put(session, KEYS.goal("g1_1"), guard)
+    put(session, KEYS.goal("g1_2"), GoalTask(robot_id="g1_2", task_id="dispatch-0001-2-g1_2", stamp=T0 + 3.0,
+                                             kind="dispatch", goal=(5.0, 1.0), face=(8.0, 2.0), until=T0 + 303.0))
+    put(session, KEYS.goal("g1_1"), GoalTask(robot_id="g1_2", task_id="x-1", stamp=T0 + 4.0, kind="dock",
+                                             goal=(0.0, 0.0), face=(1.0, 0.0)))  # another robot's key: bad
     put(session, KEYS.bms_state, _bms(T0 + 5.0, discharged=True, energized=False))
     put(session, KEYS.bms_state, _bms(T0 + 6.0, opening=0.65, discharged=True, energized=False))
     put(session, KEYS.trace("g1_0"), _step(3, T0 + 20.0, "", 0.5, done=True))
@@ -154,6 +164,16 @@ def test_an_unfiled_alert_is_an_incident_of_its_own(report: dict[str, Any]) -> N
     assert len(report["incidents"]) == 2
 
 
+def test_goals_issued_are_listed_once_each(report: dict[str, Any]) -> None:
+    assert report["goals"] == [
+        {"robot": "g1_2", "kind": "dispatch", "time": 3.0, "point": [5.0, 1.0], "face": [8.0, 2.0],
+         "incident": None, "until": 303.0, "task": "dispatch-0001-2-g1_2"},
+        {"robot": "g1_1", "kind": "perimeter", "time": 3.5, "point": [7.12, 4.0], "face": [8.0, 3.0],
+         "incident": "inc-00001", "until": None, "task": "perimeter-0001-1-g1_1"},
+    ]
+    assert report["messages"]["robot.goal"] == 4
+
+
 def test_bms_changes_are_listed_after_the_first_snapshot(report: dict[str, Any]) -> None:
     assert report["bms"] == [
         {"time": 5.0, "kind": "circuit", "id": "c1", "field": "energized", "value": False},
@@ -163,7 +183,7 @@ def test_bms_changes_are_listed_after_the_first_snapshot(report: dict[str, Any])
 
 
 def test_bad_messages_are_counted_and_dropped(report: dict[str, Any]) -> None:
-    assert report["bad_messages"] == 3
+    assert report["bad_messages"] == 4
     assert all(s["step"] != 9 for i in report["incidents"] for r in i["responses"] for s in r["steps"])
     assert report["messages"]["robot.trace"] == 7 and report["messages"]["notify"] == 2
 
