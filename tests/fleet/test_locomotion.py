@@ -154,7 +154,7 @@ def test_legs_swing_while_walking_and_stand_still_when_stopped() -> None:
 def test_unknown_backend_is_refused() -> None:
     world = build_world(parse_facility(ROOM), ["g1_0"])
     with pytest.raises(ValueError, match="unknown locomotion backend"):
-        make_locomotion("policy", world, mujoco.MjData(world.model))
+        make_locomotion("hovercraft", world, mujoco.MjData(world.model))
 
 
 def test_more_robots_than_docks_all_spawn_on_free_floor() -> None:

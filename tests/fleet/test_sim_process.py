@@ -141,7 +141,7 @@ def test_sync_gives_up_when_participants_do_not_join(capsys) -> None:
     (["--camera-width", "4"], "--camera-width"),
     (["--facility", "no_such_plant"], "no facility named"),
     (["--g1-model", "/nonexistent.xml"], "no such file"),
-    (["--locomotion", "policy"], "invalid choice"),
+    (["--locomotion", "hovercraft"], "invalid choice"),
     (["--connect", "nohost"], "must look like"),
 ])
 def test_bad_flags_exit_with_a_usage_error(argv: list[str], message: str, capsys) -> None:
