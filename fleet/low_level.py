@@ -27,7 +27,7 @@ from fleet.dynamics import DynamicsLocomotion, MotorCommand
 from shared import locomotion_policy as lp
 from shared.codec import encode
 from shared.keys import Keys
-from shared.messages import LowCmd, LowState
+from shared.messages import LOW_MAX_Q, LOW_MAX_QD, LowCmd, LowState
 from shared.transport import DropCounter, declare_publisher, typed_handler, wait_matched
 
 log = logging.getLogger(__name__)
@@ -88,9 +88,10 @@ class LowLevelLink:
         stamp = self._stamp(t)
         for rid in self._robots:
             q, qd, quat, gyro = self._loco.low_state(rid)
-            self._pubs[rid].put(encode(LowState(robot_id=rid, stamp=stamp, q=tuple(q.tolist()),
-                                                qd=tuple(qd.tolist()), imu_quat=tuple(quat.tolist()),
-                                                imu_gyro=tuple(gyro.tolist()))))
+            # Sensors saturate as real encoders and gyros do: a violent crash never makes a bad message.
+            self._pubs[rid].put(encode(LowState(
+                robot_id=rid, stamp=stamp, q=_saturate(q, LOW_MAX_Q), qd=_saturate(qd, LOW_MAX_QD),
+                imu_quat=tuple(quat.tolist()), imu_gyro=_saturate(gyro, LOW_MAX_QD))))
         with self._cond:
             if self._participants is not None:
                 waited = self._participants() & set(self._robots)
@@ -121,3 +122,7 @@ class LowLevelLink:
         self._sub.undeclare()
         for pub in self._pubs.values():
             pub.undeclare()
+
+
+def _saturate(values: np.ndarray, limit: float) -> tuple[float, ...]:
+    return tuple(np.clip(np.nan_to_num(values), -limit, limit).tolist())
