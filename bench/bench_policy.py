@@ -35,7 +35,7 @@ from typing import Any
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))  # run as a script from anywhere
 
-from bench.procfs import proc_status  # noqa: E402
+from bench.procfs import proc_status
 
 FINISHED = re.compile(r"finished ([\d.]+) simulated s in ([\d.]+) wall s")
 POLICY = re.compile(r"locomotion policy: (\d+) policy steps, mean ([\d.]+) ms, max ([\d.]+) ms; falls (\d+)")
@@ -151,7 +151,7 @@ def fleet(seconds: float) -> dict[str, Any]:
         out = subprocess.run([sys.executable, "simulate_fleet.py", "--locomotion", "policy", "--robots", "3", "--sync",
                               "--headless", "--no-cameras", "--duration", str(seconds), "--seed", "1",
                               "--report", f"{tmp}/report.json"], cwd=REPO, capture_output=True, text=True,
-                             timeout=900)
+                             timeout=900, check=False)  # a crash shows in the report's `crashed`
         report = json.loads(Path(f"{tmp}/report.json").read_text())
     m = FINISHED.search(out.stdout + out.stderr)
     return {"robots": 3, "sim_s": seconds, "rtf": round(float(m.group(1)) / float(m.group(2)), 2) if m else None,

@@ -294,7 +294,8 @@ class DynamicsLocomotion(Locomotion):
         d.qpos[self._qadr[i]] = G1_DEFAULT_JOINT_POS
         d.qvel[r.free_dof: r.free_dof + 6] = 0.0
         d.qvel[self._vadr[i]] = 0.0
-        d.qacc_warmstart[:] = 0.0
+        d.qacc_warmstart[r.free_dof: r.free_dof + 6] = 0.0  # the solver's last answer is of the fall
+        d.qacc_warmstart[self._vadr[i]] = 0.0
         self._set_drivers(i, HOLD)
 
     def _set_drivers(self, i: int, command: MotorCommand) -> None:

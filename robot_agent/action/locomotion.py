@@ -7,12 +7,11 @@ from typing import Protocol
 
 import zenoh
 
-from shared.g1 import G1_MAX_LATERAL_SPEED, G1_MAX_YAW_RATE, G1_PATROL_SPEED
 from shared.codec import encode
+from shared.g1 import G1_MAX_LATERAL_SPEED, G1_MAX_YAW_RATE, G1_PATROL_SPEED
 from shared.keys import Keys
 from shared.messages import Twist2D, VelocityCommand
 from shared.transport import declare_publisher
-
 
 LOCOMOTION_BACKENDS = ("kinematic", "policy")
 
@@ -74,7 +73,12 @@ def make_locomotion(name: str, session: zenoh.Session, keys: Keys, robot_id: str
     if name == "kinematic":
         return VelocityLocomotion(session, keys, robot_id)
     if name == "policy":
-        from robot_agent.action.policy_locomotion import DEFAULT_POLICY, PolicyLocomotion, load_policy
+        # Imported here: it builds on VelocityLocomotion, defined above.
+        from robot_agent.action.policy_locomotion import (
+            DEFAULT_POLICY,
+            PolicyLocomotion,
+            load_policy,
+        )
 
         return PolicyLocomotion(session, keys, robot_id, load_policy(policy or DEFAULT_POLICY))
     raise ValueError(f"unknown locomotion backend {name!r} (available: {', '.join(LOCOMOTION_BACKENDS)})")

@@ -14,7 +14,12 @@ from fleet.sim import parse_args
 from fleet.world import build_world
 from shared import locomotion_policy as lp
 from shared.facility import load_facility
-from shared.g1 import G1_DEFAULT_JOINT_POS, G1_JOINT_NAMES, G1_JOINT_TORQUE_LIMITS, G1_STANDING_HEIGHT
+from shared.g1 import (
+    G1_DEFAULT_JOINT_POS,
+    G1_JOINT_NAMES,
+    G1_JOINT_TORQUE_LIMITS,
+    G1_STANDING_HEIGHT,
+)
 
 POLICY = "fleet/legged/policies/early_cpu_seed0.npz"
 TICK = 0.05
@@ -123,7 +128,7 @@ def test_a_fallen_robot_is_counted_and_stood_up_after_the_delay(facility) -> Non
     assert loco.time - fell_at == pytest.approx(1.0, abs=TICK + 1e-9)
     s = loco.state("g1_0")
     assert s.z > 0.75 and math.dist((s.x, s.y), (where.x, where.y)) < 0.5  # up where it lay
-    q, qd, quat, _ = loco.low_state("g1_0")
+    q, _, quat, _ = loco.low_state("g1_0")
     assert lp.projected_gravity(quat)[2] < -0.99  # level
     assert np.abs(q - np.asarray(G1_DEFAULT_JOINT_POS)).max() < 0.1
 

@@ -19,14 +19,14 @@ HALF = math.sqrt(0.5)
 
 
 def _state(**change) -> LowState:
-    fields = dict(robot_id="g1_0", stamp=1.24, q=tuple(G1_DEFAULT_JOINT_POS), qd=(0.5,) * G1_NUM_JOINTS,
-                  imu_quat=(HALF, 0.0, 0.0, HALF), imu_gyro=(0.1, -0.2, 0.3))
+    fields = {"robot_id": "g1_0", "stamp": 1.24, "q": tuple(G1_DEFAULT_JOINT_POS), "qd": (0.5,) * G1_NUM_JOINTS,
+              "imu_quat": (HALF, 0.0, 0.0, HALF), "imu_gyro": (0.1, -0.2, 0.3)}
     return LowState(**{**fields, **change})
 
 
 def _cmd(**change) -> LowCmd:
-    fields = dict(robot_id="g1_0", stamp=1.24, q=tuple(lp.action_to_targets(np.ones(lp.NUM_ACTIONS)).tolist()),
-                  kp=lp.KP, kd=lp.KD)
+    fields = {"robot_id": "g1_0", "stamp": 1.24, "kp": lp.KP, "kd": lp.KD,
+              "q": tuple(lp.action_to_targets(np.ones(lp.NUM_ACTIONS)).tolist())}
     return LowCmd(**{**fields, **change})
 
 

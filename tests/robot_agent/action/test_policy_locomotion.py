@@ -13,14 +13,24 @@ import pytest
 import simulate_fleet
 from fleet.locomotion import LOCOMOTION_BACKENDS as SIM_BACKENDS
 from robot_agent.action.locomotion import LOCOMOTION_BACKENDS, make_locomotion
-from robot_agent.action.policy_locomotion import DEFAULT_POLICY, PolicyLocomotion, load_policy
+from robot_agent.action.policy_locomotion import (
+    DEFAULT_POLICY,
+    PolicyLocomotion,
+    load_policy,
+)
 from robot_agent.agent import parse_args
 from shared import locomotion_policy as lp
 from shared.codec import encode
 from shared.g1 import G1_DEFAULT_JOINT_POS, G1_JOINT_RANGES, G1_NUM_JOINTS
 from shared.keys import Keys
 from shared.messages import Alert, LowCmd, LowState, RobotState, SimStatus
-from shared.transport import DropCounter, TransportConfig, open_session, put, typed_handler
+from shared.transport import (
+    DropCounter,
+    TransportConfig,
+    open_session,
+    put,
+    typed_handler,
+)
 from tests.support.procs import process, router
 
 TIMEOUT = 60.0
