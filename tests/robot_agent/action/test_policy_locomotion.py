@@ -43,6 +43,15 @@ def test_the_launcher_sim_and_agent_know_the_same_backends() -> None:
     assert simulate_fleet.LOCOMOTION == SIM_BACKENDS == LOCOMOTION_BACKENDS == ("kinematic", "policy")
 
 
+def test_the_launcher_passes_the_backend_to_the_simulator_and_every_agent(tmp_path: Path) -> None:
+    args = simulate_fleet.parse_args(["--locomotion", "policy", "--robots", "2", "--no-cameras"])
+    launched = simulate_fleet.children(args, "tcp/127.0.0.1:7447", tmp_path, None)
+    for child in launched[1:]:  # the agents and the simulator; the control center has no legs
+        i = child.argv.index("--locomotion")
+        assert child.argv[i + 1] == "policy", child.name
+    assert [c.name for c in launched[1:]] == ["g1_0", "g1_1", "fleet.sim"]
+
+
 def test_the_default_policy_is_the_committed_file() -> None:
     assert DEFAULT_POLICY.is_file() and DEFAULT_POLICY.parent.name == "policies"
     assert load_policy(DEFAULT_POLICY).policy.weights[0].shape[1] == lp.OBS_DIM
