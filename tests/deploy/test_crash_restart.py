@@ -159,8 +159,10 @@ def _crash_the_router(site: LocalSite, source: subprocess.Popen, status_file: Pa
     pending_while_down = max(s["pending"] for s in status() if killed <= s["t"] <= restarted)
     back = {r: round(min(s["t"] for s in site.seen.states(r, since=restarted)) - restarted, 2) for r in site.robots}
     mislabelled = {r: site.procs.log(r).read_text().count("dropped bad message") for r in site.robots}
+    cleared = min(s["t"] for s in status() if s["t"] > restarted and s["pending"] == 0)
     figures = {"router_down_s": DOWN, "alerts": ALERTS, "stored": len(stored), "max_pending": pending_while_down,
-               "state_back_after_s": back, "all_receipted_after_s": round(done - restarted, 2),
+               "state_back_after_s": back, "backlog_cleared_after_s": round(cleared - restarted, 2),
+               "all_receipted_after_s": round(done - restarted, 2),
                "mislabelled_dropped": mislabelled}
     (site.root / "router_crash.json").write_text(json.dumps(figures))
     print("router crash:", figures)
