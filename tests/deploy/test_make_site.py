@@ -60,6 +60,7 @@ PUBLISHERS: dict[str, list[tuple[str, str, set[str]]]] = {
     "intruder": [("put", K.intruder("g1_0"), {"g1_0"})],
     "speech": [("put", K.speech("g1_0"), {"g1_0"})],
     "cmd_vel": [("put", K.cmd_vel("g1_1"), {"g1_1"})],
+    "cmd_low": [("put", K.cmd_low("g1_1"), {"g1_1"})],  # the policy backend's PD targets, the robot's own
     "sensor": [("put", K.sensor("g1_0", "rgbd"), {"g1_0", "plant"})],  # the robot's own bridge, or fleet.sim
     "robot": [("put", K.robot("g1_0", "anything", "else"), {"g1_0"})],
     "task": [("put", K.task("g1_0"), {"control_center"})],
