@@ -187,7 +187,8 @@ def bench_latency(n: int, tmp: Path, gap: float = 0.0) -> dict[str, Any]:
     return {"n": len(samples), "gap_s": gap, "median_ms": statistics.median(samples), "p95_ms": _pct(samples, 0.95),
             "min_ms": min(samples), "max_ms": max(samples),
             "to_websocket_n": len(wire), "to_websocket_median_ms": statistics.median(wire) if wire else None,
-            "to_websocket_p95_ms": _pct(wire, 0.95) if wire else None}
+            "to_websocket_p95_ms": _pct(wire, 0.95) if wire else None,
+            "samples_ms": [round(x, 1) for x in samples], "to_websocket_ms": [round(x, 1) for x in wire]}
 
 
 # ----------------------------------------------------------------------------- (b) storm

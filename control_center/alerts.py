@@ -599,5 +599,3 @@ def _request(session: zenoh.Session, key: str, request: dict[str, str], timeout:
                 return answer
     return None
 
-
-Callback = Callable[[str, str, str], AckResult]
