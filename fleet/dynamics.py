@@ -10,8 +10,11 @@ applies the `LowCmd`s that answer it (fleet/low_level.py). This is the training 
 (fleet/legged/env.py), so a policy meets here the physics it was trained on.
 
 Velocity commands do not move these robots: the agent's policy turns them into PD targets.
+Until its first low-level command a robot hangs on its gantry, as a real G1 does before its
+controller starts: it is stood in the default pose at its start pose at every control step, so
+a fleet whose agents start after the simulator does not begin with every robot on the floor.
 A robot whose low-level commands stop for `command_timeout` holds the default pose with the
-contract's gains. A fallen robot (pelvis below `fall_height` or tilted past `fall_gravity_z`,
+contract's gains (which alone tips it over within about a second). A fallen robot (pelvis below `fall_height` or tilted past `fall_gravity_z`,
 the training env's termination) is counted and logged, and after `reset_delay` seconds stood
 up at its own position, standing still in the default pose; that is counted and logged too.
 """
@@ -124,6 +127,8 @@ class DynamicsLocomotion(Locomotion):
         self._distance = np.zeros(n)
         self._pushes: list[tuple[float, int, tuple[float, float]]] = []
         self._push_until = np.full(n, -math.inf)
+        self._gantry = [r.spawn for r in self._robots]
+        """Where each robot hangs until its first command."""
         for i, r in enumerate(self._robots):
             self._stand(i, *r.spawn)
         mujoco.mj_forward(model, data)
@@ -181,6 +186,7 @@ class DynamicsLocomotion(Locomotion):
 
     def place(self, robot: str, x: float, y: float, yaw: float) -> None:
         i = self._slot[robot]
+        self._gantry[i] = (x, y, yaw)
         self._stand(i, x, y, yaw)
         mujoco.mj_forward(self._model, self._data)
         self._last_xy[i] = (x, y)
@@ -241,7 +247,9 @@ class DynamicsLocomotion(Locomotion):
             self._watch_fall(i, t)
         self._start_pushes(t)
         stale = (t - self._cmd_time > self._cfg.command_timeout) & ~self._holding
-        for i in np.flatnonzero(stale):
+        for i in np.flatnonzero(~np.isfinite(self._cmd_time)):
+            self._stand(i, *self._gantry[i])  # still on its gantry
+        for i in np.flatnonzero(stale & np.isfinite(self._cmd_time)):
             log.warning("%s: no low-level command for %.2f s: holding the default pose", self._ids[i],
                         t - self._cmd_time[i])
             self._set_drivers(i, HOLD)

@@ -103,8 +103,23 @@ def test_pd_drivers_track_targets_within_the_torque_limits(facility) -> None:
     assert loco.low_state("g1_0")[0][elbow] == pytest.approx(1.2, abs=0.05)
 
 
+def _hold(loco: DynamicsLocomotion) -> None:
+    """Off the gantry, commanded to hold the default pose at every control step."""
+    loco.controller = lambda _t: [loco.apply(rid, HOLD) for rid in loco.robot_ids]
+
+
+def test_a_robot_hangs_on_its_gantry_until_its_first_command(facility) -> None:
+    loco = _backend(facility)
+    loco.push("g1_0", 0.5, (500.0, 0.0))
+    for _ in range(round(2.0 / TICK)):
+        loco.step(TICK)
+    assert loco.falls("g1_0") == 0 and loco.state("g1_0").z > 0.78
+    assert loco.distance("g1_0") < 0.05
+
+
 def test_the_policy_keeps_a_robot_up_where_holding_the_pose_does_not(facility) -> None:
     held, walking = _backend(facility), _backend(facility)
+    _hold(held)
     for _ in range(round(2.0 / TICK)):
         held.step(TICK)
     _run_policy(walking, (0.3, 0.0, 0.0), 2.0)
@@ -115,6 +130,7 @@ def test_the_policy_keeps_a_robot_up_where_holding_the_pose_does_not(facility) -
 
 def test_a_fallen_robot_is_counted_and_stood_up_after_the_delay(facility) -> None:
     loco = _backend(facility, config=DynamicsConfig(reset_delay=1.0))
+    _hold(loco)
     loco.push("g1_0", 0.1, (500.0, 0.0))
     fell_at = None
     for _ in range(round(4.0 / TICK)):
@@ -133,7 +149,7 @@ def test_a_fallen_robot_is_counted_and_stood_up_after_the_delay(facility) -> Non
     assert np.abs(q - np.asarray(G1_DEFAULT_JOINT_POS)).max() < 0.1
 
 
-def test_no_commands_hold_the_default_pose(facility) -> None:
+def test_commands_that_stop_leave_the_default_pose_held(facility) -> None:
     loco = _backend(facility, config=DynamicsConfig(command_timeout=0.1))
     bent = np.asarray(G1_DEFAULT_JOINT_POS, dtype=np.float64).copy()
     bent[G1_JOINT_NAMES.index("left_elbow_joint")] = 1.0
