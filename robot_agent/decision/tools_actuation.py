@@ -144,7 +144,9 @@ def actuation_power_isolation(ctx: ToolContext, circuit_id: str,
 
 @tool("actuation")
 def actuation_alert(ctx: ToolContext, to: Literal[ALERT_TARGETS], text: Annotated[str, MaxLen(MAX_SAY)],
-                    track_id: str = "", stage: Annotated[int, Range(0, 4)] | None = None) -> dict[str, Any]:
+                    track_id: str = "", stage: Annotated[int, Range(0, 4)] | None = None,
+                    hazard: Literal["fire", "smoke"] | None = None, x: float | None = None,
+                    y: float | None = None) -> dict[str, Any]:
     """Tell people about this response: an updated alert to the control center, a perimeter request for a tracked intruder (the control center sends other robots), or a call to security, emergency services, operators or maintenance.
 
     Args:
@@ -152,9 +154,12 @@ def actuation_alert(ctx: ToolContext, to: Literal[ALERT_TARGETS], text: Annotate
         text: what to tell them, one or two sentences.
         track_id: for perimeter: the intruder's person track.
         stage: for control_center: the fire stage now (1-4); null keeps the one alerted.
+        hazard: for control_center, a fire or smoke response only: what it turned out to be (the flame of an alerted smoke); null keeps the one alerted.
+        x: for control_center: where the hazard turned out to be, facility x in metres (give y too); null keeps the alerted place.
+        y: for control_center: facility y in metres.
 
     Returns:
-        to, and alert_id for control_center, zone and position for perimeter, channel for the others.
+        to, and alert_id, hazard and position (as alerted) for control_center, zone and position for perimeter, channel for the others.
     """
     inc = ctx.incident
     if inc is None:
@@ -162,8 +167,14 @@ def actuation_alert(ctx: ToolContext, to: Literal[ALERT_TARGETS], text: Annotate
     if not text.strip():
         raise ToolError("say something: text is empty")
     if to == "control_center":
-        alert_id = ctx.comms.alert(inc.hazard, inc.position, inc.severity, inc.stage if stage is None else stage, text)
-        return {"to": to, "alert_id": alert_id}
+        if (x is None) != (y is None):
+            raise ToolError("give both x and y, or neither")
+        if hazard is not None and inc.hazard not in ("fire", "smoke"):
+            raise ToolError(f"a {inc.hazard} response cannot alert a {hazard}")
+        position = inc.position if x is None or y is None else (x, y, inc.position[2])
+        alert_id = ctx.comms.alert(hazard or inc.hazard, position, inc.severity,
+                                   inc.stage if stage is None else stage, text)
+        return {"to": to, "alert_id": alert_id, "hazard": hazard or inc.hazard, "position": xy_list(position)}
     if to == "perimeter":
         t = find_track(ctx, track_id, "person")
         zone = ctx.facility.zone_at(*t.position)

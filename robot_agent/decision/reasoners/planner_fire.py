@@ -20,6 +20,10 @@ stage. Then act on what was found:
   power anyway and call emergency services; a blocked standoff: another standoff point;
 - then watch every 10 s until two looks in a row find no fire where it was.
 
+Smoke is placed metres off (it drifts, and depth reads the wall behind a thin plume): a flame
+seen within SOURCE_RADIUS_M of an alerted smoke is taken for its source, placed, and alerted as
+the fire where it burns; the response then works on the flame's place.
+
 Smoke with no flame seen is the detector's least sure class, so it is never flooded on sight:
 only once it outlasted a power cut by LINGER_S; with nothing to cut it is watched for
 SMOKE_WATCH_S and handed to the operators.
@@ -32,11 +36,16 @@ from dataclasses import dataclass
 from typing import Any
 
 from robot_agent.decision.context import XY, Incident
-from robot_agent.decision.reasoners.base import WAIT, Call, Decision, Finish, Wait
+from robot_agent.decision.reasoners.base import WAIT, Call, Decision, Finish, Step, Wait
 from robot_agent.decision.reasoners.history import History
 from robot_agent.decision.reasoners.moves import LOCOMOTION, fmt, standoff
 
 SITE_RADIUS_M = 5.0
+SOURCE_RADIUS_M = 10.0
+"""A flame this near an alerted smoke is taken for its source: smoke drifts and spreads under
+the roof, and the depth behind a thin plume is the wall's, so smoke is placed metres off."""
+MOVED_M = 3.0
+"""A hazard placed this far from where it was alerted is alerted again where it is."""
 ISOLATE_RADIUS_M = 3.0
 """Circuits of equipment this near the fire are cut; farther ones keep the plant running."""
 RECHECK_S = 10.0
@@ -62,6 +71,10 @@ ISOLATE = "actuation_power_isolation"
 ALERT = "actuation_alert"
 LOOK = "perception_fire_smoke"
 SEVERITY = "reasoning_fire_severity"
+
+
+def _far(a: XY, b: XY, d: float) -> bool:
+    return (a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2 > d * d
 
 
 def fire_xy(h: History, inc: Incident) -> XY:
@@ -139,6 +152,15 @@ class Fire:
         return [c for c in dict.fromkeys(feeding) if not self.h.tried(ISOLATE, circuit_id=c, action="isolate")]
 
     @property
+    def found_elsewhere(self) -> dict[str, Any]:
+        """Alert arguments that place a smoke response at the flame found to be its source
+        (MOVED_M or more from the alerted smoke); empty otherwise."""
+        fix = self.h.data("perception_depth_localize")
+        if self.inc.hazard != "smoke" or fix is None or fix["kind"] != "fire" or not _far(self.here, self.inc.xy, MOVED_M):
+            return {}
+        return {"hazard": "fire", "x": self.here[0], "y": self.here[1]}
+
+    @property
     def flames(self) -> bool:
         """A flame was alerted or seen: smoke alone is less sure (the detector's smoke is its weakest class)."""
         return self.inc.hazard == "fire" or any(
@@ -180,13 +202,18 @@ def assess(h: History, inc: Incident, now: float) -> Decision | Fire:
     if track is not None and not h.tried("perception_depth_localize"):
         return Call("Place it on the map from the depth of its pixels.", "perception_depth_localize",
                     {"track_id": track["track_id"]})
-    site = h.data("knowledge_facility_map", standoff_m=0.0)
-    if site is None and not h.tried("knowledge_facility_map", standoff_m=0.0):
+    source = _flame_of_smoke(h, inc, look, here)
+    if source is not None:
+        return Call(f"A flame {source['distance_m']} m from me, near the smoke I alerted: its source? Place it.",
+                    "perception_depth_localize", {"track_id": source["track_id"]})
+    placed = h.last("perception_depth_localize")
+    if _unread("knowledge_facility_map", h, placed, standoff_m=0.0):
         return Call(f"What burns at {fmt(here)}: zone, equipment, power circuits, suppression?",
                     "knowledge_facility_map", {"x": here[0], "y": here[1], "radius_m": SITE_RADIUS_M, "standoff_m": 0.0})
-    spill = h.data("reasoning_spill_hazard")
-    if spill is None and not h.tried("reasoning_spill_hazard"):
+    site = h.data("knowledge_facility_map", standoff_m=0.0)
+    if _unread("reasoning_spill_hazard", h, placed):
         return Call("Could chemicals be involved?", "reasoning_spill_hazard", {"x": here[0], "y": here[1]})
+    spill = h.data("reasoning_spill_hazard")
     fire_track = nearest_track(look["fire_tracks"], here)
     if fire_track is not None and not h.tried(SEVERITY, fresh=True):
         return Call("How far has it developed (four-stage model)?", SEVERITY, {"track_id": fire_track["track_id"]})
@@ -194,6 +221,30 @@ def assess(h: History, inc: Incident, now: float) -> Decision | Fire:
     site = site or {}
     return Fire(h, inc, now, here, look, site, spill or NO_SPILL, int(sev["stage"]) if sev else max(inc.stage, 1),
                 _where(site, here))
+
+
+def _flame_of_smoke(h: History, inc: Incident, look: Mapping[str, Any], here: XY) -> Mapping[str, Any] | None:
+    """For a smoke response not yet placed on a flame: a fire track within SOURCE_RADIUS_M."""
+    fix = h.data("perception_depth_localize")
+    if inc.hazard != "smoke" or (fix is not None and fix["kind"] == "fire"):
+        return None
+    return nearest_track(look["fire_tracks"], here, within=SOURCE_RADIUS_M)
+
+
+def _unread(tool: str, h: History, placed: Step | None, **args: Any) -> bool:
+    """Not asked yet about the place the fire was last put at (a call that failed counts as asked)."""
+    last = h.last(tool, **args)
+    return last is None or (placed is not None and placed.ok and last.index < placed.index)
+
+
+def relocate(f: Fire) -> Decision | None:
+    """The alerted smoke's flame burns elsewhere: alert the fire where it is."""
+    moved = f.found_elsewhere
+    if not moved or f.h.tried(ALERT, to="control_center", hazard="fire"):
+        return None
+    return Call(f"The smoke I alerted comes from a flame {f.where}: alert the fire where it burns.", ALERT,
+                {"to": "control_center", **moved, "stage": f.stage,
+                 "text": f"Stage {f.stage} fire {f.where}, the source of the smoke alerted before."})
 
 
 def hazmat_first(f: Fire) -> Decision | None:
@@ -220,8 +271,10 @@ def tell_control_center(f: Fire) -> Decision | None:
     if not _news(f.h, f.stage):
         return None
     doing = "suppressing" if f.stage >= 3 else "isolating power, preparing suppression"
-    return Call(f"Stage {f.stage} {f.inc.hazard} {f.where}: update the control center.", ALERT,
-                {"to": "control_center", "stage": f.stage, "text": f"Stage {f.stage} {f.inc.hazard} {f.where}; {doing}."})
+    hazard = f.found_elsewhere.get("hazard", f.inc.hazard)
+    return Call(f"Stage {f.stage} {hazard} {f.where}: update the control center.", ALERT,
+                {"to": "control_center", **f.found_elsewhere, "stage": f.stage,
+                 "text": f"Stage {f.stage} {hazard} {f.where}; {doing}."})
 
 
 def isolate_early(f: Fire) -> Decision | None:
@@ -335,7 +388,7 @@ def watch(f: Fire) -> Decision:
     return Wait(f"Stage {f.stage}; watch it: look again in {RECHECK_S:g} s.", RECHECK_S)
 
 
-RULES = (hazmat_first, electrical_first, out, tell_control_center, isolate_early, prepare_suppression,
+RULES = (relocate, hazmat_first, electrical_first, out, tell_control_center, isolate_early, prepare_suppression,
          isolate_before_water, without_suppression, emergency_services, retreat_then_discharge, isolate_late, watch_closely,
          hand_over_smoke)
 """In order: the first that has something to do decides; else the robot watches."""

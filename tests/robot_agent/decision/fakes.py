@@ -116,6 +116,8 @@ class FakeFire:
     suppressed: bool = False
     kind: str = "fire"
     """"smoke": its flame stays hidden, the camera sees only its smoke."""
+    plume: XY | None = None
+    """Where the camera also places its smoke (drifted off the flame), if anywhere."""
 
     @property
     def out(self) -> bool:
@@ -327,6 +329,16 @@ class FakePlant:
                                         (*self.fire.xy, 0.6) if near else None, None))
             if near:
                 self._seen("fire-1")
+        plume = self.fire.plume if self.fire is not None and not self.fire.out else None
+        if plume is not None and in_view(p, plume):
+            near = math.dist(p.pose[:2], plume) <= DEPTH_RANGE_M
+            p.sightings.append(Sighting(Detection("smoke", (40, 10, 120, 60), 0.6, 2400), self.fire.s, "",
+                                        (*plume, 2.5) if near else None, None))
+            if near:
+                self._seen("smoke-1")
+        if plume is not None and self._alive("smoke-1"):
+            tracks.append(track("smoke-1", "smoke", plume, self._last_seen["smoke-1"], self._first_seen["smoke-1"],
+                                severity=self.fire.s, z=2.5))
         if self.fire is not None and self._alive("fire-1"):
             tracks.append(track("fire-1", self.fire.kind, self.fire.xy, self._last_seen["fire-1"],
                                 self._first_seen["fire-1"], severity=self.fire.s, z=0.6))
@@ -428,7 +440,8 @@ class FakePlant:
 
     # ------------------------------------------------------------ Comms
     def alert(self, hazard, position, severity, stage, summary):
-        self.log.append((self.percepts.now, "alert", {"hazard": hazard, "stage": stage, "summary": summary}))
+        self.log.append((self.percepts.now, "alert", {"hazard": hazard, "position": position, "stage": stage,
+                                                      "summary": summary}))
         return f"g1_0-{len(self.log)}"
 
     def notify(self, channel, alert_id, text):

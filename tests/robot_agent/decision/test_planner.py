@@ -340,6 +340,24 @@ def test_smoke_alone_is_flooded_only_once_it_outlasts_its_power_cut(facility) ->
     assert outside_at_discharge(plant, facility, "production_floor") and r.outcome == "resolved"
 
 
+def test_smoke_alerted_off_its_flame_is_alerted_again_as_the_fire_where_it_burns(facility) -> None:
+    from tests.robot_agent.decision.fakes import FakeFire, FakePlant
+    flame, plume = (13.0, 10.2), (13.0, 14.5)  # the smoke placed 4.3 m off, under the roof
+    plant = FakePlant(facility, (17.0, 12.5, math.pi), now=100.0).with_fire(
+        FakeFire(flame, "production_floor", "circuit_cnc_a", s=0.02, plume=plume))
+    plant.advance(1.0)
+    inc = Incident("g1_0-1", "smoke", (*plume, 2.5), plant.percepts.now, 0.02, 0, "smoke", "smoke-1")
+    r = run_response(plant, inc, PLANNER, 600)
+    update = r.steps[first(r, "actuation_alert", to="control_center")]
+    assert update.arguments["hazard"] == "fire" and math.dist((update.arguments["x"], update.arguments["y"]), flame) < 1.0
+    alerts = [a for _, kind, a in plant.log if kind == "alert"]
+    assert alerts[0]["hazard"] == "fire" and math.dist(alerts[0]["position"][:2], flame) < 1.0
+    maps = [s.arguments for s in r.steps if s.tool == "knowledge_facility_map" and s.arguments.get("standoff_m") == 0.0]
+    assert math.dist((maps[-1]["x"], maps[-1]["y"]), flame) < 1.0  # the response reads the map at the flame
+    assert ("isolate_power", "circuit_cnc_a") in actions(plant)  # the flame's own circuit
+    assert r.outcome == "resolved" and plant.fire.out
+
+
 def test_smoke_alone_among_chemicals_calls_the_fire_brigade_and_is_not_flooded(facility) -> None:
     from robot_agent.decision.reasoners.planner_fire import SMOKE_WATCH_S
     plant, inc = _smoke_scene(facility, (50.0, 31.5), "chemical_storage", None, (47.0, 32.0, 0.0))
