@@ -19,6 +19,7 @@ from pathlib import Path
 
 import zenoh
 
+from control_center import memtrace
 from control_center.alerts import (
     ESCALATE_AFTER, GROUP_DISTANCE, GROUP_WINDOW, AckResult, AlertService, check_ack_request,
     check_resolve_request, request_ack, request_resolve,
@@ -255,6 +256,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     try:
+        memtrace.start_from_env(stop)
         center = ControlCenter(config)
     except (FacilityError, zenoh.ZError, OSError, StoreError, ValueError) as exc:
         print(f"control center: cannot start: {exc}", file=sys.stderr)

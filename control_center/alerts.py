@@ -57,6 +57,8 @@ MAX_OPERATOR = 64
 MAX_NOTE = 1024
 PANEL_ALERTS = 20
 """Most alerts the web map lists."""
+MAX_UPDATE_ALERTS = 1024
+"""The newest alert ids an `IncidentUpdate` lists (its field's limit)."""
 VIEW_REFRESH = 1.0
 """Seconds after which the map's view is rebuilt even if nothing changed here (a CLI ack
 written straight into the database by another process)."""
@@ -348,15 +350,17 @@ class AlertService:
     # ------------------------------------------------------------- loop side
 
     def step(self, now: float) -> list[tuple[Alert, str]]:
-        """Take in every alert that arrived (in real time the ingest thread took most), then
-        escalate what is overdue.
+        """Take in every alert that arrived (in real time the ingest thread does, once
+        attached), then escalate what is overdue.
 
         Returns:
             (alert, incident id) of each alert stored for the first time since the last step.
         """
         with self._lock:
             self._now = now
-            for alert in self._inbox.drain(now):
+            # Not the ingest thread's share: a storm's backlog taken in here held the tick up
+            # for seconds, and the fleet's states waited meanwhile.
+            for alert in self._inbox.drain(now) if self._ingester is None else ():
                 self.ingest(alert, now)
             self.escalate(now)
             filed, self._filed = self._filed, []
@@ -398,7 +402,7 @@ class AlertService:
                 priority=base_priority(alert.severity), opened=now, last_alert=alert.stamp, updated=now,
                 acknowledged_by="", escalated_at=None), True
         inc = best[1]
-        n = len(self.store.alert_ids(inc.incident_id))
+        n = self.store.alert_count(inc.incident_id)
         position = tuple((p * n + q) / (n + 1) for p, q in zip(inc.position, alert.position, strict=True))
         severity = max(inc.severity, alert.severity)
         return replace(inc, position=position, severity=severity,  # type: ignore[arg-type]
@@ -502,7 +506,7 @@ class AlertService:
         self.changed()
         update = IncidentUpdate(
             incident_id=inc.incident_id, hazard=inc.hazard, status=inc.status, position=inc.position,
-            severity=inc.severity, alert_ids=self.store.alert_ids(inc.incident_id)[-1024:],
+            severity=inc.severity, alert_ids=self.store.alert_ids(inc.incident_id, MAX_UPDATE_ALERTS),
             robots=self.store.robots(inc.incident_id)[-256:], stamp=inc.updated,
             acknowledged_by=inc.acknowledged_by, resolved_by=inc.resolved_by)
         if self.session is not None:

@@ -3,13 +3,16 @@
 Zenoh callbacks run on zenoh's threads and only enqueue. The control center's loop calls
 `update(now)` once per tick; it drains the queue and applies events grouped by robot id in
 sorted order (arrival order within a robot), so a sync run sees the same sequence of
-changes every time.
+changes every time. In real time only each robot's newest state waits for the loop: a state
+is a snapshot (its `visited` carries the visits before it), and queuing every one let a loop
+held up by an alert storm fall behind without bound (docs/RELIABILITY.md, guarantee 10).
 """
 
 from __future__ import annotations
 
 import logging
 import queue
+import threading
 from dataclasses import dataclass
 
 import zenoh
@@ -96,6 +99,9 @@ class FleetRegistry:
         self._live: set[str] = set()
         self._last_visit: dict[str, CheckpointVisit] = {}
         self._subscribers: list[zenoh.Subscriber] = []
+        self._newest: dict[str, RobotState] = {}
+        """Real time: robot id -> its newest state not yet taken in."""
+        self._newest_lock = threading.Lock()
 
     # ------------------------------------------------------------- zenoh side
 
@@ -131,8 +137,13 @@ class FleetRegistry:
 
     def on_state(self, key: str, msg: RobotState) -> None:
         """Enqueue a RobotState that arrived on `key` (thread-safe)."""
-        if self._key_matches(key, msg.robot_id):
+        if not self._key_matches(key, msg.robot_id):
+            return
+        if self.lockstep:  # every state, each taken in at its own tick
             self._queue.put(_Event(msg.robot_id, "state", msg))
+        else:
+            with self._newest_lock:
+                self._newest[msg.robot_id] = msg
 
     def on_visit(self, key: str, msg: CheckpointVisit) -> None:
         """Enqueue a CheckpointVisit that arrived on `key` (thread-safe)."""
@@ -156,6 +167,9 @@ class FleetRegistry:
                 events.append(self._queue.get_nowait())
             except queue.Empty:
                 break
+        with self._newest_lock:
+            newest, self._newest = self._newest, {}
+        events += [_Event(r, "state", s) for r, s in newest.items()]
         if self.lockstep:
             events, self._held = _split_before(events, now)
         events.sort(key=lambda e: e.robot_id)  # stable: arrival order kept within a robot

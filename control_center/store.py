@@ -332,11 +332,19 @@ class AlertStore:
         with self._lock:
             return [_alert(r) for r in self._db.execute(_ALERT_SELECT + " ORDER BY a.stamp, a.alert_id")]
 
-    def alert_ids(self, incident_id: str) -> list[str]:
+    def alert_ids(self, incident_id: str, newest: int | None = None) -> list[str]:
+        """An incident's alert ids, oldest first; only the `newest` ones if given (an incident
+        of thousands of alerts is not read whole for each one it files)."""
+        sql = "SELECT alert_id, stamp FROM alerts WHERE incident_id = ? ORDER BY stamp DESC, alert_id DESC"
         with self._lock:
-            rows = self._db.execute("SELECT alert_id FROM alerts WHERE incident_id = ? ORDER BY stamp, alert_id",
-                                    (incident_id,)).fetchall()
-        return [r[0] for r in rows]
+            rows = self._db.execute(sql + " LIMIT ?", (incident_id, -1 if newest is None else newest)).fetchall()
+        return [r[0] for r in reversed(rows)]
+
+    def alert_count(self, incident_id: str) -> int:
+        """How many alerts an incident holds."""
+        with self._lock:
+            return int(self._db.execute("SELECT COUNT(*) FROM alerts WHERE incident_id = ?",
+                                        (incident_id,)).fetchone()[0])
 
     def robots(self, incident_id: str) -> list[str]:
         with self._lock:
