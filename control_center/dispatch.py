@@ -35,6 +35,10 @@ DISPATCH_HOLD = 300.0
 """Fleet seconds a backup holds its post before it resumes patrol (the GoalTask's `until`)."""
 STANDOFF = 4.0
 """Metres of walking short of the hazard where a backup stops."""
+MAX_FIELDS = 8
+"""Dijkstra fields kept for incidents still waiting for a robot (0.7 MiB each on the default
+plant; a storm of fires opened one per incident); past it the oldest goes, computed again
+if needed."""
 
 
 def backups_needed(hazard: str, stage: int, severity: float) -> int:
@@ -123,7 +127,10 @@ class Dispatcher:
         hazard = (float(inc.position[0]), float(inc.position[1]))
         cached = self._fields.get(incident_id)
         if cached is None or cached[0] != hazard:
+            self._fields.pop(incident_id, None)
             cached = self._fields[incident_id] = (hazard, *self.geodesic.field(hazard))
+            while len(self._fields) > MAX_FIELDS:
+                del self._fields[next(iter(self._fields))]
         _, dist, pred = cached
         alerters, costs = set(self.store.robots(incident_id)), []
         for r, s in sorted(robots.items()):

@@ -18,7 +18,12 @@ import pytest
 
 from bench.procfs import proc_status
 from control_center import memtrace
+from control_center.alerts import AlertService
+from control_center.dispatch import MAX_FIELDS, Dispatcher
+from control_center.goals import GoalBook
 from control_center.registry import FleetRegistry
+from control_center.store import AlertStore
+from shared.facility import load_facility
 from shared.keys import Keys
 from shared.messages import (
     MAX_PATH_POINTS, MAX_RECENT_VISITS, Alert, AlertReceipt, CheckpointVisit, Pose2D, RobotState, Twist2D,
@@ -26,6 +31,7 @@ from shared.messages import (
 from shared.transport import DropCounter, put, typed_handler
 
 KEYS = Keys()
+FACILITY = load_facility("default")
 PATH = [(float(i % 50), float(i // 50)) for i in range(MAX_PATH_POINTS)]
 """A full-length planned path: the largest state a robot sends."""
 
@@ -147,3 +153,27 @@ def test_memtrace_is_off_unless_asked_and_checks_its_period(monkeypatch, tmp_pat
     monkeypatch.setenv(memtrace.ENV_EVERY, "0")
     with pytest.raises(ValueError, match="positive"):
         memtrace.start_from_env(threading.Event())
+
+
+
+def test_a_storm_of_fires_nobody_can_answer_keeps_few_dijkstra_fields(tmp_path) -> None:
+    # Stage-2 fires far apart: one incident each, each calling for a backup, and no robot free.
+    fires = [(float(x), float(y)) for x in range(5, 56, 10) for y in range(5, 36, 8)]
+    with AlertStore(tmp_path / "fires.db") as store:
+        alerts = AlertService(store, KEYS, realtime=False)
+        book, dispatcher = GoalBook(store, "0000"), Dispatcher(FACILITY, KEYS, store)
+        tracemalloc.start()
+        try:
+            before = tracemalloc.get_traced_memory()[0]
+            for i, (x, y) in enumerate(fires):
+                alerts.on_alert(KEYS.alert(f"g1_9-{i}"), Alert(
+                    alert_id=f"g1_9-{i}", robot_id="g1_9", stamp=100.0 + i, hazard="fire", severity=0.7, stage=2,
+                    position=(x, y, 0.5)))
+                dispatcher.step(101.0 + i, alerts.step(101.0 + i), {}, book)
+            kept = tracemalloc.get_traced_memory()[0] - before
+        finally:
+            tracemalloc.stop()
+        assert len(store.incidents()) == len(fires)
+    field_bytes = sum(a.nbytes for a in dispatcher.geodesic.field(fires[0]))
+    assert len(fires) > 2 * MAX_FIELDS
+    assert kept < (MAX_FIELDS + 2) * field_bytes, f"{kept} bytes kept for {len(fires)} fires"
