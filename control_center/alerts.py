@@ -6,7 +6,9 @@ control center's loop drains them in `AlertService.step(now)`, sorted by robot a
 (`control_center.inbox`: an alert stamped at the tick being handled waits for the next, so a
 run repeats from its seed). Each alert is stored (idempotently, on its `alert_id`) before its
 `AlertReceipt` goes out, and a receipt goes out every time the alert
-arrives, so a robot whose receipt was lost gets another on its next re-send. Alerts of one
+arrives, so a robot whose receipt was lost gets another on its next re-send (in real time a
+re-send that arrives while an earlier copy still waits to be taken in is dropped: that copy's
+receipt answers both, and under a storm the copies no longer crowd out new alerts). Alerts of one
 hazard within `group_distance` metres and `group_window` seconds of an open incident are filed
 under it; otherwise they open a new one. Every change of an incident is published as an
 `IncidentUpdate`. An incident nobody acknowledged within `escalate_after` seconds becomes
@@ -275,6 +277,9 @@ class AlertService:
         self.realtime, self.webhook = realtime, webhook
         self.drops = DropCounter()
         self._inbox: Inbox[Alert] = Inbox(lockstep=not realtime)
+        self._waiting: set[str] = set()
+        """Real time: ids of the alerts in the inbox."""
+        self._waiting_lock = threading.Lock()
         """Under sync an alert stamped at this tick waits for the next: the robot raised it during
         the tick we are handling, so whether it arrived yet is a race."""
         self._lock = threading.RLock()
@@ -313,6 +318,11 @@ class AlertService:
         if Keys.last_chunk(key) != alert.alert_id:
             self.drops.drop(key, WireError(f"alert_id {alert.alert_id!r} does not match the key"))
             return
+        if self.realtime:
+            with self._waiting_lock:
+                if alert.alert_id in self._waiting:
+                    return
+                self._waiting.add(alert.alert_id)
         self._inbox.put(alert)
 
     def _serve(self, query: zenoh.Query, target: str, act: Callable[..., AckResult]) -> None:
@@ -368,6 +378,8 @@ class AlertService:
 
     def ingest(self, alert: Alert, now: float) -> str:
         """Store an alert (once), receipt it (every time) and file it; returns its incident id."""
+        with self._waiting_lock:  # from now on a re-send is queued again, and answered again
+            self._waiting.discard(alert.alert_id)
         with self._lock:
             stored = self.store.alert(alert.alert_id)
             if stored is not None:

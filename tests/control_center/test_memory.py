@@ -177,3 +177,19 @@ def test_a_storm_of_fires_nobody_can_answer_keeps_few_dijkstra_fields(tmp_path) 
     field_bytes = sum(a.nbytes for a in dispatcher.geodesic.field(fires[0]))
     assert len(fires) > 2 * MAX_FIELDS
     assert kept < (MAX_FIELDS + 2) * field_bytes, f"{kept} bytes kept for {len(fires)} fires"
+
+
+def test_re_sends_waiting_behind_their_first_copy_are_not_queued_again(tmp_path) -> None:
+    # Under a storm a robot re-sends what the control center has not receipted yet; each copy
+    # queued cost two transactions and crowded out new alerts.
+    alert = Alert(alert_id="g1_0-1", robot_id="g1_0", stamp=100.0, hazard="smoke", severity=0.3,
+                  position=(10.0, 5.0, 0.0))
+    with AlertStore(tmp_path / "copies.db") as store:
+        alerts = AlertService(store, KEYS, realtime=True)  # not attached: `step` takes the alerts in
+        for _ in range(50):
+            alerts.on_alert(KEYS.alert(alert.alert_id), alert)
+        assert [a.alert_id for a, _ in alerts.step(101.0)] == ["g1_0-1"]
+        assert store.receipts("g1_0-1") == 1
+        alerts.on_alert(KEYS.alert(alert.alert_id), alert)  # a re-send after it was taken in: answered
+        alerts.step(102.0)
+        assert store.receipts("g1_0-1") == 2 and store.alerts()[0].copies == 2
