@@ -240,6 +240,8 @@ class RunRecorder:
                 "checkpoints_visited": [{"checkpoint": v.checkpoint_id, "time": round(v.stamp - t0, 3)}
                                         for v in visits],
                 "collisions": r.collisions,
+                "falls": r.falls,
+                "resets": r.resets,
                 "distance_m": round(r.distance, 3),
                 "final_pose": {"x": round(r.pose.x, 3), "y": round(r.pose.y, 3), "yaw": round(r.pose.yaw, 3)},
             })

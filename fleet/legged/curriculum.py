@@ -22,7 +22,7 @@ class CommandConfig:
     """Fraction of the full ranges at the start."""
     step: float = 0.1
     promote_at: float = 0.7
-    """Grow when mean tracking (0..1, both tracking terms) over finished episodes exceeds this."""
+    """Grow when mean linear-velocity tracking (0..1) over finished episodes exceeds this."""
     demote_at: float = 0.3
     max_fall_rate: float = 0.3
     """Grow only while at most this share of the finished episodes ended in a fall."""

@@ -196,8 +196,9 @@ def train(cfg: TrainConfig, progress: bool = True) -> dict:
         ep = _summarize(env.episodes)
         ep = {(f"reward/{k}" if k in env.env.cfg.reward_scales else k): v for k, v in ep.items()}
         if ep:
-            tracking = (ep["reward/track_lin_vel_xy"] / env.env.cfg.reward_scales["track_lin_vel_xy"]
-                        + ep["reward/track_ang_vel_z"] / env.env.cfg.reward_scales["track_ang_vel_z"]) / 2
+            # Linear tracking alone, as legged_gym: the yaw term of the stochastic policy stayed near
+            # 0.2 and held a 600-iteration run at the first level (fleet/legged/policies/README.md).
+            tracking = ep["reward/track_lin_vel_xy"] / env.env.cfg.reward_scales["track_lin_vel_xy"]
             env.env.curriculum.update(tracking, ep["fell"])
             ep["total"] = sum(v for k, v in ep.items() if k.startswith("reward/"))
         row = {"iteration": it + 1, "step_reward": env.step_reward_sum / max(env.steps, 1),

@@ -112,7 +112,8 @@ def _script(session: zenoh.Session) -> None:
     time.sleep(0.3)
     put(session, KEYS.sim_status, SimStatus(
         stamp=T0 + 40.0, tick=800, finished=True,
-        robots=[RobotSimStats(robot_id="g1_0", collisions=0, distance=4.0, pose=Pose2D(x=12.0, y=2.0))]))
+        robots=[RobotSimStats(robot_id="g1_0", collisions=0, falls=2, resets=1, distance=4.0,
+                              pose=Pose2D(x=12.0, y=2.0))]))
 
 
 @pytest.fixture(scope="module")
@@ -172,6 +173,11 @@ def test_goals_issued_are_listed_once_each(report: dict[str, Any]) -> None:
          "incident": "inc-00001", "until": None, "task": "perimeter-0001-1-g1_1"},
     ]
     assert report["messages"]["robot.goal"] == 4
+
+
+def test_each_robot_lists_its_falls_and_resets(report: dict[str, Any]) -> None:
+    (robot,) = report["robots"]
+    assert (robot["id"], robot["falls"], robot["resets"], robot["distance_m"]) == ("g1_0", 2, 1, 4.0)
 
 
 def test_bms_changes_are_listed_after_the_first_snapshot(report: dict[str, Any]) -> None:
