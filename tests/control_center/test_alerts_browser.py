@@ -19,9 +19,9 @@ import pytest
 
 from control_center.store import AlertStore
 from shared.keys import Keys
-from shared.messages import Alert, AlertAck, AlertReceipt, IncidentUpdate, Notification
+from shared.messages import Alert, AlertAck, AlertReceipt, Notification
 from shared.transport import DropCounter, put, typed_handler
-from tests.control_center.test_dispatch import BY_DOOR, FINDER, _fire
+from tests.control_center.test_dispatch import dispatch_a_backup
 
 pytestmark = pytest.mark.slow
 
@@ -71,11 +71,7 @@ def test_two_browsers_see_one_acknowledgement(start_center, connect, free_port, 
         with sync_api.sync_playwright() as pw:
             browser = pw.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_ARGS)
             try:
-                pages = []
-                for _ in range(2):
-                    page = browser.new_context(viewport={"width": 1000, "height": 800}).new_page()
-                    page.goto(url, wait_until="load", timeout=30_000)
-                    pages.append(page)
+                pages = _open_pages(browser, url)
                 for page in pages:
                     page.wait_for_function(
                         "() => ['g1_2-1', 'flames at the paint line', 'g1_2', 'open']"
@@ -126,24 +122,13 @@ def test_resolving_in_one_browser_shows_in_the_other_and_frees_the_backup(
                           "--ui-port", str(ui_port), "--db", str(db))
     url = center.wait_for_line("control center map:").split(": ", 1)[1].strip()
     session, keys = connect(zenoh_port), Keys()
-    updates: list[IncidentUpdate] = []
-    sub = session.declare_subscriber(keys.incident("*"), typed_handler(
-        IncidentUpdate, lambda _k, m: updates.append(m), DropCounter()))
-    backup, finder = make_robot(session, keys, "g1_1", BY_DOOR), make_robot(session, keys, "g1_9", FINDER)
-    publish_states([backup, finder])
-    wait_until(lambda: backup.task is not None and finder.task is not None, what="the patrol")
-    put(session, keys.alert("g1_9-1"), _fire("g1_9-1", 2, time.time()))
-    wait_until(lambda: backup.holding is not None, what="a backup dispatched")
+    updates, sub, backup, finder = dispatch_a_backup(session, keys, make_robot, publish_states, wait_until)
     goal = backup.holding
     where = f"dispatch at ({goal.goal[0]:.1f}, {goal.goal[1]:.1f})"
     with sync_api.sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_ARGS)
         try:
-            pages = []
-            for _ in range(2):
-                page = browser.new_context(viewport={"width": 1000, "height": 800}).new_page()
-                page.goto(url, wait_until="load", timeout=30_000)
-                pages.append(page)
+            pages = _open_pages(browser, url)
             for page in pages:  # the alert, and in the fleet table the backup's goal: kind and point
                 page.wait_for_function(
                     f"() => ['stage 2 fire at the transformer', {where!r}]"
@@ -172,6 +157,16 @@ def test_resolving_in_one_browser_shows_in_the_other_and_frees_the_backup(
         assert (inc.status, inc.resolved_by) == ("resolved", "Grace Hopper") and inc.resolved_at is not None
         assert [a[1:4] for a in store.operator_actions()] == [("Grace Hopper", "resolve", goal.incident_id)]
         assert [a.detail.get("reason") for a in store.actions(goal.incident_id)] == [None, "incident resolved"]
+
+
+def _open_pages(browser, url: str, n: int = 2) -> list:
+    """`n` operators: each a browser context of its own with the map loaded."""
+    pages = []
+    for _ in range(n):
+        page = browser.new_context(viewport={"width": 1000, "height": 800}).new_page()
+        page.goto(url, wait_until="load", timeout=30_000)
+        pages.append(page)
+    return pages
 
 
 def _input(page, label: str):

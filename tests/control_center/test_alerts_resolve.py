@@ -7,16 +7,14 @@ from __future__ import annotations
 import sqlite3
 import subprocess
 import sys
-import time
 
 import pytest
 
 from control_center.alerts import AlertService
 from control_center.store import _SCHEMA, AlertStore
 from shared.keys import Keys
-from shared.messages import Alert, IncidentUpdate
-from shared.transport import DropCounter, put, typed_handler
-from tests.control_center.test_dispatch import BY_DOOR, CHECKPOINTS, FINDER, _fire
+from shared.messages import Alert
+from tests.control_center.test_dispatch import CHECKPOINTS, dispatch_a_backup
 from tests.support import procs
 
 
@@ -119,14 +117,7 @@ def test_resolve_through_a_running_center_releases_its_backup(start_center, conn
     port, db = free_port(), tmp_path / "live.db"
     center = start_center("--headless", "--mode", "peer", "--listen", f"tcp/127.0.0.1:{port}", "--db", str(db))
     session, keys = connect(port), Keys()
-    updates: list[IncidentUpdate] = []
-    sub = session.declare_subscriber(keys.incident("*"), typed_handler(
-        IncidentUpdate, lambda _k, m: updates.append(m), DropCounter()))
-    backup, finder = make_robot(session, keys, "g1_1", BY_DOOR), make_robot(session, keys, "g1_9", FINDER)
-    publish_states([backup, finder])
-    wait_until(lambda: backup.task is not None and finder.task is not None, what="the patrol")
-    put(session, keys.alert("g1_9-1"), _fire("g1_9-1", 2, time.time()))
-    wait_until(lambda: backup.holding is not None, what="a backup dispatched")
+    updates, sub, backup, finder = dispatch_a_backup(session, keys, make_robot, publish_states, wait_until)
     incident = backup.holding.incident_id
     wait_until(lambda: finder.task is not None and sorted(finder.task.checkpoints) == CHECKPOINTS,
                what="the finder patrolling alone")

@@ -19,8 +19,8 @@ from control_center.goals import GoalBook
 from control_center.store import AlertStore
 from shared.facility import load_facility
 from shared.keys import Keys
-from shared.messages import Alert, Pose2D, RobotState, TraceStep, Twist2D
-from shared.transport import put
+from shared.messages import Alert, IncidentUpdate, Pose2D, RobotState, TraceStep, Twist2D
+from shared.transport import DropCounter, put, typed_handler
 from tests.support.patrol import split_covers_all
 
 FACILITY = load_facility("default")
@@ -32,6 +32,21 @@ CHECKPOINTS = sorted(c.id for c in FACILITY.checkpoints)
 def _fire(alert_id: str, stage: int, stamp: float) -> Alert:
     return Alert(alert_id=alert_id, robot_id="g1_9", stamp=stamp, hazard="fire", severity=0.3 + 0.2 * stage,
                  stage=stage, position=(*FIRE, 0.5), summary=f"stage {stage} fire at the transformer")
+
+
+def dispatch_a_backup(session, keys: Keys, make_robot, publish_states, wait_until):
+    """Two stand-in robots patrolling with a running control center; g1_9 alerts a stage-2 fire and
+    g1_1 is dispatched as its backup. Returns the IncidentUpdates seen (and their subscriber),
+    the backup and the finder."""
+    updates: list[IncidentUpdate] = []
+    sub = session.declare_subscriber(keys.incident("*"), typed_handler(
+        IncidentUpdate, lambda _k, m: updates.append(m), DropCounter()))
+    backup, finder = make_robot(session, keys, "g1_1", BY_DOOR), make_robot(session, keys, "g1_9", FINDER)
+    publish_states([backup, finder])
+    wait_until(lambda: backup.task is not None and finder.task is not None, what="the patrol")
+    put(session, keys.alert("g1_9-1"), _fire("g1_9-1", 2, time.time()))
+    wait_until(lambda: backup.holding is not None, what="a backup dispatched")
+    return updates, sub, backup, finder
 
 
 def test_the_rule():
