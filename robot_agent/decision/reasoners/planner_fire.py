@@ -31,6 +31,7 @@ SMOKE_WATCH_S and handed to the operators.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -71,10 +72,6 @@ ISOLATE = "actuation_power_isolation"
 ALERT = "actuation_alert"
 LOOK = "perception_fire_smoke"
 SEVERITY = "reasoning_fire_severity"
-
-
-def _far(a: XY, b: XY, d: float) -> bool:
-    return (a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2 > d * d
 
 
 def fire_xy(h: History, inc: Incident) -> XY:
@@ -156,7 +153,7 @@ class Fire:
         """Alert arguments that place a smoke response at the flame found to be its source
         (MOVED_M or more from the alerted smoke); empty otherwise."""
         fix = self.h.data("perception_depth_localize")
-        if self.inc.hazard != "smoke" or fix is None or fix["kind"] != "fire" or not _far(self.here, self.inc.xy, MOVED_M):
+        if self.inc.hazard != "smoke" or fix is None or fix["kind"] != "fire" or math.dist(self.here, self.inc.xy) <= MOVED_M:
             return {}
         return {"hazard": "fire", "x": self.here[0], "y": self.here[1]}
 
