@@ -51,9 +51,14 @@ class ProbeLog:
         return len(states) > 1 and abs(states[-1]["x"] - states[0]["x"]) + abs(states[-1]["y"] - states[0]["y"]) > 0.5
 
     def runs_newest_task(self, robot: str, since: float) -> bool:
-        """Since `since`, the control center sent the robot a task and the robot reports running it."""
-        sent = self.tasks(robot, since)
-        return bool(sent) and any(s["task_id"] == sent[-1]["task_id"] for s in self.states(robot, sent[-1]["t"]))
+        """Since `since`, the robot reports running the newest task the control center sent it.
+
+        That task may predate `since`: a fault shorter than the registry's state timeout
+        leaves the robot live and its task unchanged.
+        """
+        sent = self.tasks(robot)
+        return bool(sent) and any(s["task_id"] == sent[-1]["task_id"]
+                                  for s in self.states(robot, max(since, sent[-1]["t"])))
 
 
 @dataclass

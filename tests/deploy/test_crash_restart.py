@@ -85,7 +85,7 @@ def test_an_agent_killed_with_unreceipted_alerts_rejoins_and_each_alert_arrives_
     site.start_center("center-again")
     site.start_agent("g1_0", name="g1_0-again")
     wait_until(lambda: not outbox(site, "g1_0"), 120.0, "the outbox drained", site.procs)
-    wait_until(lambda: site.seen.runs_newest_task("g1_0", since=killed), 120.0, "g1_0 on a new task", site.procs)
+    wait_until(lambda: site.seen.runs_newest_task("g1_0", since=killed), 120.0, "g1_0 on its newest task", site.procs)
     back = min(s["t"] for s in site.seen.states("g1_0", since=killed))
 
     # The restarted agent may see the smoke again and raise more: once all it raised so far
@@ -157,7 +157,7 @@ def _crash_the_router(site: LocalSite, source: subprocess.Popen, status_file: Pa
     assert source.returncode == 0, site.procs.log("alert_source").read_text()[-3000:]
     done = status()[-1]["t"]
     for robot in site.robots:
-        wait_until(lambda r=robot: site.seen.runs_newest_task(r, since=restarted), 120.0, f"{robot} on a new task",
+        wait_until(lambda r=robot: site.seen.runs_newest_task(r, since=restarted), 120.0, f"{robot} on its newest task",
                    site.procs)
         wait_until(lambda r=robot: site.seen.patrolling(r, since=restarted), 120.0, f"{robot} patrolling again",
                    site.procs)

@@ -182,7 +182,7 @@ def test_partition_buffers_alerts_and_delivers_each_once(fleet: Fleet) -> None:
     assert sorted(stored) == [f"g1_1-{1001 + i}" for i in range(ALERTS)]
     # The control center saw g1_1 go and come back and gave it a new task, which g1_1 runs;
     # nothing restarted. (Whether it then walks is the navigator's business, not the network's.)
-    wait_until(lambda: fleet.seen.runs_newest_task("g1_1", since=mended), 60.0, "g1_1 on a new task", fleet.procs)
+    wait_until(lambda: fleet.seen.runs_newest_task("g1_1", since=mended), 60.0, "g1_1 on its newest task", fleet.procs)
     center = fleet.log("center").read_text()
     assert center.count("robot g1_1 left") > left_before
     assert center.rsplit("robot g1_1 left", 1)[1].count("robot g1_1 joined") >= 1
