@@ -6,14 +6,18 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from robot_agent.decision.context import ToolContext
+from robot_agent.decision.context import XY, ToolContext
 from robot_agent.decision.tools import MaxLen, Range, ToolError, by_id, rounded, tool, xy_list
+from robot_agent.decision.tools_knowledge import outside_by
 from robot_agent.decision.tools_perception import find_track
+from shared.facility import Facility, Zone
 from shared.g1 import G1_PATROL_SPEED
 from shared.messages import NOTIFY_CHANNELS, BmsReply, BmsState
 
 ALERT_TARGETS = ("control_center", "perimeter", *NOTIFY_CHANNELS)
 MAX_SAY = 512
+PERIMETER_REACH_M = 10.0
+"""A person outside every zone is fenced in the nearest zone this close to them."""
 
 
 def _request(ctx: ToolContext, action: str, target: str, value: float = 0.0) -> BmsReply:
@@ -177,13 +181,24 @@ def actuation_alert(ctx: ToolContext, to: Literal[ALERT_TARGETS], text: Annotate
         return {"to": to, "alert_id": alert_id, "hazard": hazard or inc.hazard, "position": xy_list(position)}
     if to == "perimeter":
         t = find_track(ctx, track_id, "person")
-        zone = ctx.facility.zone_at(*t.position)
+        zone = perimeter_zone(ctx.facility, t.position)
         if zone is None:
             raise ToolError(f"person {track_id} stands in no zone: a perimeter is set up around a zone")
         ctx.comms.report_intruder(inc.response_id, zone.id, t.position, t.velocity)
         return {"to": to, "zone": zone.id, "position": xy_list(t.position)}
     ctx.comms.notify(to, inc.response_id, text)
     return {"to": to, "channel": to}
+
+
+def perimeter_zone(facility: Facility, xy: XY) -> Zone | None:
+    """The zone to fence a person in: the one they stand in, else the nearest within
+    PERIMETER_REACH_M (corridors and doorways between zones belong to none, and a track placed
+    on a zone's edge may fall just outside it)."""
+    zone = facility.zone_at(*xy)
+    if zone is not None:
+        return zone
+    near = min(((outside_by(z, xy), z) for z in facility.zones), key=lambda d: d[0], default=None)
+    return near[1] if near is not None and near[0] <= PERIMETER_REACH_M else None
 
 
 @tool("actuation")

@@ -323,4 +323,14 @@ def test_alerts_reach_the_right_people(facility) -> None:
     assert [kind for _, kind, _ in plant.log] == ["notify", "intruder", "alert", "speak"]
     assert plant.logged("notify")[0]["alert_id"] == "g1_0-7"
     assert "no response is open" in fails(plant, "actuation_alert", to="security", text="x")
+
+
+def test_a_person_between_zones_is_fenced_in_the_nearest_zone(facility) -> None:
+    # (28.3, 34.0) lies in no zone: the strip between the pipe-rack aisle and the quality lab
+    # where the seed-1 intruder trial's perimeter request failed
+    plant = FakePlant(facility, (26.0, 33.0, 0.0)).with_person(FakePerson([(28.3, 34.0)]))
+    assert facility.zone_at(28.3, 34.0) is None
+    inc = Incident("g1_0-7", "intruder", (28.3, 34.0, 0.9), 0.0, track_id="person-1")
+    perimeter = call(plant, "actuation_alert", inc, to="perimeter", text="update", track_id="person-1")
+    assert perimeter["zone"] == "quality_lab" and plant.logged("intruder")[0]["zone"] == "quality_lab"
     assert "text is empty" in fails(plant, "actuation_speaker", text="  ")
