@@ -1,9 +1,11 @@
 """A vectorized MuJoCo env of the project's G1 (fleet/assets/g1.xml) for locomotion training.
 
-The 12 leg joints act (PD targets from the policy, shared.locomotion_policy); waist and arms hold
-the default pose with their PD gains. PD runs inside MuJoCo at 200 Hz as affine position
-actuators (force = kp * (ctrl - q) - kd * qdot, clamped to the G1's torque limits); the policy
-runs at 50 Hz (decimation 4). One MjModel per env carries that env's randomized physics.
+The 12 leg joints act (PD targets from the policy, shared.locomotion_policy). The waist and
+arms are either welded in the default pose (`upper_body="rigid"`, the training default: the
+12-DoF model Unitree trains on, about twice the physics steps per second) or held there by
+their PD gains (`"pd"`, the fleet's own 29-DoF robot, which the evaluation measures). PD runs
+inside MuJoCo at 200 Hz as affine position actuators (force = kp * (ctrl - q) - kd * qdot,
+clamped to the G1's torque limits); the policy runs at 50 Hz (decimation 4). One MjModel per env carries that env's randomized physics.
 Stepping is a plain loop over MjData (`mj_step(nstep=4)`), optionally split over a thread pool
 (mujoco releases the GIL while stepping).
 """
@@ -24,6 +26,7 @@ from fleet.robot_model import load_g1_spec
 from shared import locomotion_policy as lp
 from shared.g1 import G1_DEFAULT_JOINT_POS, G1_JOINT_NAMES, G1_JOINT_TORQUE_LIMITS, G1_STANDING_HEIGHT
 
+UPPER_BODIES = ("rigid", "pd")
 PRIVILEGED_DIM = 9
 """Critic-only extras: body lin vel (3), base height (1), push force / 100 (2), friction (1),
 foot contacts (2)."""
@@ -46,19 +49,32 @@ class EnvConfig:
     init_joint_noise: float = 0.05
     """rad, uniform noise on the leg joints at reset."""
     num_threads: int = 1
+    upper_body: str = "rigid"
+    """"rigid": waist and arm joints welded in the default pose; "pd": PD-held, as in the fleet."""
+
+    def __post_init__(self) -> None:
+        if self.upper_body not in UPPER_BODIES:
+            raise ValueError(f"upper_body must be one of {UPPER_BODIES}, not {self.upper_body!r}")
 
     @property
     def max_episode_steps(self) -> int:
         return int(round(self.episode_length_s / lp.CONTROL_DT))
 
 
-def build_model() -> mujoco.MjModel:
-    """The G1 on a floor, 200 Hz, with PD position actuators (gains from the contract)."""
+def build_model(upper_body: str = "pd") -> mujoco.MjModel:
+    """The G1 on a floor, 200 Hz, with PD position actuators (gains from the contract).
+
+    Args:
+        upper_body: "pd" keeps all 29 joints and actuators; "rigid" deletes the waist and arm
+            joints (their bodies stay, welded in the default pose) and their actuators.
+    """
     spec = load_g1_spec()
     spec.option.timestep = lp.PHYSICS_DT
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     floor = spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05])
     floor.contype, floor.conaffinity = 1, 1  # the robot file's default class would make it robot-like
+    if upper_body == "rigid":
+        _weld_upper_body(spec)
     for act in spec.actuators:
         i = G1_JOINT_NAMES.index(act.target)
         kp, kd, lim = lp.KP[i], lp.KD[i], G1_JOINT_TORQUE_LIMITS[i]
@@ -70,9 +86,22 @@ def build_model() -> mujoco.MjModel:
         act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
         act.forcerange = [-lim, lim]
     model = spec.compile()
-    names = [model.actuator(i).name for i in range(model.nu)]
-    assert tuple(names) == G1_JOINT_NAMES, names
+    names = tuple(model.actuator(i).name for i in range(model.nu))
+    assert names == (G1_JOINT_NAMES if upper_body == "pd" else lp.ACTION_JOINT_NAMES), names
     return model
+
+
+def _weld_upper_body(spec: mujoco.MjSpec) -> None:
+    # The default pose of the waist and arms is their zero angle, so deleting a joint welds
+    # its body exactly where the PD would hold it.
+    keep = set(lp.ACTION_JOINT_NAMES)
+    assert all(G1_DEFAULT_JOINT_POS[i] == 0.0 for i, n in enumerate(G1_JOINT_NAMES) if n not in keep)
+    for act in list(spec.actuators):
+        if act.target not in keep:
+            spec.delete(act)
+    for joint in list(spec.joints):
+        if joint.type != mujoco.mjtJoint.mjJNT_FREE and joint.name not in keep:
+            spec.delete(joint)
 
 
 def quat_rotate_inverse(quat_wxyz: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -92,7 +121,7 @@ class G1LeggedEnv:
         self.obs_dim = lp.OBS_DIM
         self.rng = np.random.default_rng(seed)
         self.curriculum = CommandCurriculum(self.cfg.commands)
-        base = build_model()
+        base = build_model(self.cfg.upper_body)
         self.models = [copy.deepcopy(base) for _ in range(self.num_envs)]
         self.datas = [mujoco.MjData(m) for m in self.models]
         self._nominal = {k: getattr(base, k).copy() for k in
@@ -101,9 +130,14 @@ class G1LeggedEnv:
         self._pelvis = base.body("pelvis").id
         self._feet = [base.geom("left_foot").id, base.geom("right_foot").id]
         self._foot_half = float(base.geom_size[self._feet[0], 2])
-        self._qadr = np.array([base.jnt_qposadr[base.joint(n).id] for n in G1_JOINT_NAMES])
-        self._vadr = np.array([base.jnt_dofadr[base.joint(n).id] for n in G1_JOINT_NAMES])
+        # Wire-order columns (of G1_JOINT_NAMES) that the model has as joints and as actuators.
+        joint_ids = [mujoco.mj_name2id(base, mujoco.mjtObj.mjOBJ_JOINT, n) for n in G1_JOINT_NAMES]
+        self._joint_cols = np.array([i for i, j in enumerate(joint_ids) if j >= 0])
+        self._qadr = np.array([base.jnt_qposadr[joint_ids[i]] for i in self._joint_cols])
+        self._vadr = np.array([base.jnt_dofadr[joint_ids[i]] for i in self._joint_cols])
+        self._act_cols = np.array([G1_JOINT_NAMES.index(base.actuator(i).name) for i in range(base.nu)])
         self._leg = np.asarray(lp.ACTION_JOINT_INDICES)
+        self._default_q = np.asarray(G1_DEFAULT_JOINT_POS, dtype=np.float64)
         self._pool = ThreadPoolExecutor(self.cfg.num_threads) if self.cfg.num_threads > 1 else None
         n = self.num_envs
         self.commands = np.zeros((n, 3))
@@ -142,10 +176,10 @@ class G1LeggedEnv:
             self.friction[i] = s.friction
             mujoco.mj_resetData(m, d)
             d.qpos[2] = G1_STANDING_HEIGHT + 0.005
-            q = np.asarray(G1_DEFAULT_JOINT_POS, dtype=np.float64).copy()
+            q = self._default_q.copy()
             q[self._leg] += self.rng.uniform(-1, 1, lp.NUM_ACTIONS) * cfg.init_joint_noise
-            d.qpos[self._qadr] = q
-            d.ctrl[:] = G1_DEFAULT_JOINT_POS
+            d.qpos[self._qadr] = q[self._joint_cols]
+            d.ctrl[:] = self._default_q[self._act_cols]
             mujoco.mj_forward(m, d)
             self.last_foot_xy[i] = d.geom_xpos[self._feet, :2]
         self.commands[ids] = self._new_commands(len(ids))
@@ -176,7 +210,12 @@ class G1LeggedEnv:
         qvel = np.stack([d.qvel for d in self.datas])
         quat = qpos[:, 3:7]
         feet = np.stack([d.geom_xpos[self._feet] for d in self.datas])
-        tau = np.stack([d.actuator_force[self._leg] for d in self.datas])
+        tau = np.zeros((self.num_envs, len(G1_JOINT_NAMES)))
+        tau[:, self._act_cols] = np.stack([d.actuator_force for d in self.datas])
+        q = np.tile(self._default_q, (self.num_envs, 1))  # welded joints read their default pose
+        q[:, self._joint_cols] = qpos[:, self._qadr]
+        qd = np.zeros_like(q)
+        qd[:, self._joint_cols] = qvel[:, self._vadr]
         foot_z = feet[:, :, 2] - self._foot_half
         return {
             "base_z": qpos[:, 2],
@@ -184,9 +223,9 @@ class G1LeggedEnv:
             "lin_vel_b": quat_rotate_inverse(quat, qvel[:, 0:3]),
             "ang_vel_b": qvel[:, 3:6],  # free-joint angular velocity is in the body frame
             "gravity_b": lp.projected_gravity(quat),
-            "q": qpos[:, self._qadr],
-            "qd": qvel[:, self._vadr],
-            "tau": tau,
+            "q": q,
+            "qd": qd,
+            "tau": tau[:, self._leg],
             "foot_z": foot_z,
             "foot_xy": feet[:, :, :2],
             "contact": foot_z < 0.01,
@@ -230,7 +269,7 @@ class G1LeggedEnv:
                 self.push_left[i] = max(1, int(round(cfg.pushes.duration / lp.CONTROL_DT)))
                 self.next_push[i] = t[i] + self.rng.uniform(*cfg.pushes.interval)
         for i, d in enumerate(self.datas):
-            d.ctrl[:] = targets[i]
+            d.ctrl[:] = targets[i, self._act_cols]
             d.xfrc_applied[self._pelvis, :2] = self.push_force[i] if self.push_left[i] > 0 else 0.0
         if self._pool is None:
             self._physics(range(self.num_envs))

@@ -76,7 +76,8 @@ def _run_ours(policy: MlpPolicy, n: int, command, cfg: EvalConfig, push: float |
                         interval=(cfg.push_interval, cfg.push_interval), with_curriculum=False)
     env = G1LeggedEnv(EnvConfig(num_envs=n, episode_length_s=total + 1.0,
                                 randomization=RandomizationConfig(enabled=False), pushes=pushes,
-                                commands=CommandConfig(resample_time=1e9), init_joint_noise=0.0), seed=seed)
+                                commands=CommandConfig(resample_time=1e9), init_joint_noise=0.0,
+                                upper_body="pd"), seed=seed)
     env.set_commands(np.asarray(command, dtype=np.float64))
     obs = env.reset()
     m = _Metrics(n, np.asarray(command, dtype=np.float64))

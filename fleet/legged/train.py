@@ -25,7 +25,7 @@ from rsl_rl.runners import OnPolicyRunner
 from tensordict import TensorDict
 from tqdm import tqdm
 
-from fleet.legged.env import EnvConfig, G1LeggedEnv
+from fleet.legged.env import UPPER_BODIES, EnvConfig, G1LeggedEnv
 from fleet.legged.export import export_actor
 
 
@@ -48,6 +48,8 @@ class TrainConfig:
     learning_rate: float = 1e-3
     episode_length_s: float = 20.0
     num_threads: int = 1
+    upper_body: str = "rigid"
+    """The env's waist and arms: welded ("rigid", 12 DoF) or PD-held ("pd", the fleet's 29 DoF)."""
     hidden_dims: tuple[int, ...] = (512, 256, 128)
     env: EnvConfig | None = None
     """Overrides the env config (num_envs and episode length are still taken from above)."""
@@ -57,7 +59,7 @@ class TrainConfig:
     def env_config(self) -> EnvConfig:
         base = self.env or EnvConfig()
         return replace(base, num_envs=self.num_envs, episode_length_s=self.episode_length_s,
-                       num_threads=self.num_threads)
+                       num_threads=self.num_threads, upper_body=self.upper_body)
 
     def runner_config(self) -> dict:
         """rsl_rl OnPolicyRunner train_cfg (rsl-rl-lib 5.x schema). A fresh dict every call."""
@@ -236,13 +238,15 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--save-interval", type=int, default=d.save_interval)
     p.add_argument("--episode-length", type=float, default=d.episode_length_s, help="s")
     p.add_argument("--num-threads", type=int, default=d.num_threads, help="physics and torch threads")
+    p.add_argument("--upper-body", choices=UPPER_BODIES, default=d.upper_body,
+                   help="waist and arms welded (12 DoF, faster) or held by PD (the fleet's 29 DoF)")
     p.add_argument("--max-wall-s", type=float, default=None, help="stop early after this long")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
     cfg = TrainConfig(num_envs=a.num_envs, iterations=a.iterations, seed=a.seed, device=a.device,
                       horizon=a.horizon, log_dir=a.log_dir, resume=a.resume, save_interval=a.save_interval,
                       episode_length_s=a.episode_length, num_threads=a.num_threads,
-                      max_wall_s=a.max_wall_s)
+                      upper_body=a.upper_body, max_wall_s=a.max_wall_s)
     out = train(cfg, progress=not a.no_progress)
     print(json.dumps({k: v for k, v in out.items() if k != "final"}, indent=1))
     print("final:", json.dumps({k: round(v, 4) for k, v in out["final"].items()}))

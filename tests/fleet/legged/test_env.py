@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from fleet.legged import randomization
 from fleet.legged.curriculum import CommandConfig, CommandCurriculum
-from fleet.legged.env import PRIVILEGED_DIM, EnvConfig, G1LeggedEnv
+from fleet.legged.env import PRIVILEGED_DIM, EnvConfig, G1LeggedEnv, build_model
 from fleet.legged.randomization import PushConfig, RandomizationConfig
 from shared import locomotion_policy as lp
+from shared.g1 import G1_DEFAULT_JOINT_POS
 
 
 def _rollout(seed: int, steps: int = 5) -> tuple[np.ndarray, np.ndarray]:
@@ -114,3 +116,23 @@ def test_curriculum_grows_and_shrinks_within_bounds() -> None:
     assert np.isclose(cur.level, 0.8)
     zero = CommandCurriculum(CommandConfig(standing_fraction=1.0)).sample(np.random.default_rng(0), 5)
     assert np.all(zero == 0)
+
+
+def test_the_rigid_upper_body_welds_waist_and_arms_in_the_default_pose() -> None:
+    pd, rigid = build_model("pd"), build_model("rigid")
+    assert (pd.nu, pd.nv) == (29, 35) and (rigid.nu, rigid.nv) == (12, 18)
+    assert sum(rigid.body_mass) == sum(pd.body_mass)  # bodies kept, only their joints gone
+    env = G1LeggedEnv(EnvConfig(num_envs=2, upper_body="rigid"), seed=0)
+    env.reset()
+    for _ in range(5):
+        env.step(np.full((2, lp.NUM_ACTIONS), 0.3))
+    upper = [i for i in range(len(G1_DEFAULT_JOINT_POS)) if i not in lp.ACTION_JOINT_INDICES]
+    np.testing.assert_array_equal(env.state["q"][:, upper], np.tile(np.asarray(G1_DEFAULT_JOINT_POS)[upper], (2, 1)))
+    assert np.all(env.state["qd"][:, upper] == 0.0)
+    leg = list(lp.ACTION_JOINT_INDICES)
+    assert np.abs(env.state["q"][:, leg] - np.asarray(G1_DEFAULT_JOINT_POS)[leg]).max() > 0.05  # the legs moved
+
+
+def test_an_unknown_upper_body_is_refused() -> None:
+    with pytest.raises(ValueError, match="upper_body"):
+        EnvConfig(upper_body="floppy")
