@@ -1,12 +1,15 @@
 """Train the fire / smoke / person segmentation net on a rendered detection data set; export ONNX.
 
     python -m robot_agent.perception.train_detector --data DIR [DIR ...] [--val DIR] --out PATH.onnx \
-        --epochs E --seed S [--init OLD.onnx --hard-negatives K] [--smoke-weight M]
+        --epochs E --seed S [--init OLD.onnx --hard-negatives K] [--smoke-weight M] \
+        [--small-smoke K --small-smoke-px P]
 
 With --init the net starts from an exported model (its batch norms are folded into the convs,
 so the net is built without them and fine-tuned as it is); --hard-negatives K weights by 1 + K
 the BCE of every pixel that model got wrong (its false positives, e.g. smoke read on the dark
-ceiling, and its misses).
+ceiling, and its misses). --small-smoke K weights by 1 + K the smoke BCE on the pixels of
+every smoke instance of at most P visible pixels: the small light wisps that a loss summed
+over all pixels leaves to the big plumes.
 
 Writes PATH.onnx (what `fire_smoke.FireSmokeDetector` loads), PATH.json (the command, seed,
 data set command and validation metrics) and PATH.png (the training curve). The run is
@@ -119,6 +122,19 @@ def targets(masks: npt.NDArray[np.uint8], labels: Sequence[dict[str, Any]]) -> t
     return cls, density
 
 
+def small_smoke_pixels(cls: npt.NDArray[np.uint8], labels: Sequence[dict[str, Any]],
+                       max_px: int) -> npt.NDArray[np.uint8]:
+    """(N, H, W) 1 on the smoke pixels inside the box of each smoke instance of at most max_px pixels."""
+    out = np.zeros((cls.shape[0], *cls.shape[2:]), np.uint8)
+    smoke = cls[:, CLASSES.index("smoke")]
+    for n, label in enumerate(labels):
+        for inst in label["instances"]:
+            if inst["kind"] == "smoke" and inst["pixels"] <= max_px:
+                u0, v0, u1, v1 = inst["box"]
+                out[n, v0:v1 + 1, u0:u1 + 1] |= smoke[n, v0:v1 + 1, u0:u1 + 1]
+    return out
+
+
 def _load(root: Path) -> tuple[Dataset, npt.NDArray[np.uint8], npt.NDArray[np.uint8], npt.NDArray[np.float32]]:
     data = Dataset(root, "detection")
     rgb = data.arrays["rgb"]
@@ -147,13 +163,19 @@ def _loss(logits: torch.Tensor, cls: torch.Tensor, density: torch.Tensor, pos_we
 def _batch(rgb: npt.NDArray[np.uint8], cls: npt.NDArray[np.uint8], density: npt.NDArray[np.float32],
            idx: npt.NDArray[np.int64], rng: np.random.Generator | None,
            hard: npt.NDArray[np.uint8] | None = None, hard_weight: float = 0.0,
+           small: npt.NDArray[np.uint8] | None = None, small_weight: float = 0.0,
            ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | None]:
-    """Tensors for samples idx (and per-pixel BCE weights 1 + hard_weight * hard); with rng,
-    light augmentation: horizontal flip and brightness / contrast jitter (colour is the fire
-    cue, so no hue change)."""
+    """Tensors for samples idx and per-pixel BCE weights (1 + hard_weight * hard, the smoke
+    channel's also times 1 + small_weight * small; None without either); with rng, light
+    augmentation: horizontal flip and brightness / contrast jitter (colour is the fire cue,
+    so no hue change)."""
     x = rgb[idx].astype(np.float32) / 255.0
     y, d = cls[idx].astype(np.float32), density[idx]
-    w = None if hard is None else 1.0 + np.float32(hard_weight) * hard[idx].astype(np.float32)
+    w = None
+    if hard is not None or small is not None:
+        w = np.ones(y.shape, np.float32) if hard is None else 1.0 + np.float32(hard_weight) * hard[idx].astype(np.float32)
+        if small is not None:
+            w[:, CLASSES.index("smoke")] *= 1.0 + np.float32(small_weight) * small[idx].astype(np.float32)
     if rng is not None:
         flip = rng.random(len(idx)) < 0.5
         x[flip], y[flip], d[flip] = x[flip, :, ::-1], y[flip, :, :, ::-1], d[flip, :, ::-1]
@@ -292,6 +314,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="weight 1 + K on the pixels the --init model gets wrong (needs --init)")
     p.add_argument("--smoke-weight", type=float, default=1.0, metavar="M",
                    help="multiply the smoke positives' BCE weight by M (1: the class-frequency weight alone)")
+    p.add_argument("--small-smoke", type=float, default=0.0, metavar="K",
+                   help="weight 1 + K on the smoke BCE of the pixels of small smoke instances (--small-smoke-px)")
+    p.add_argument("--small-smoke-px", type=_positive_int, default=300, metavar="P",
+                   help="a smoke instance of at most P visible pixels is small (for --small-smoke)")
     args = p.parse_args(argv)
     if args.out.suffix != ".onnx":
         p.error(f"--out must end in .onnx, got {args.out}")
@@ -301,6 +327,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         p.error("--hard-negatives must be >= 0 and needs --init")
     if not args.smoke_weight > 0:
         p.error(f"--smoke-weight must be > 0, got {args.smoke_weight}")
+    if args.small_smoke < 0:
+        p.error(f"--small-smoke must be >= 0, got {args.small_smoke}")
     try:
         loaded = [_load(root) for root in args.data]
         val = _load(args.val) if args.val else None
@@ -314,6 +342,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     density = np.concatenate([x[3] for x in loaded]) if len(loaded) > 1 else loaded[0][3]
     del loaded
     hard = hard_pixels(args.init, rgb, cls) if args.hard_negatives else None
+    small = small_smoke_pixels(cls, labels, args.small_smoke_px) if args.small_smoke else None
 
     torch.manual_seed(args.seed)
     torch.set_num_threads(args.threads)
@@ -342,7 +371,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                    file=sys.stderr)
         total = 0.0
         for i, start in enumerate(bar, 1):
-            x, y, d, w = _batch(rgb, cls, density, perm[start:start + args.batch_size], rng, hard, args.hard_negatives)
+            x, y, d, w = _batch(rgb, cls, density, perm[start:start + args.batch_size], rng, hard, args.hard_negatives,
+                                small, args.small_smoke)
             loss = _loss(net(x), y, d, pos_weight, w)
             opt.zero_grad()
             loss.backward()
@@ -369,7 +399,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "seed": args.seed, "epochs": args.epochs, "batch_size": args.batch_size, "lr": args.lr,
         "width": args.width, "threads": args.threads, "parameters": sum(t.numel() for t in net.parameters()),
         "init": str(args.init) if args.init else None, "hard_negatives": args.hard_negatives,
-        "smoke_weight": args.smoke_weight, "pos_weight": [round(float(v), 4) for v in pos_weight],
+        "smoke_weight": args.smoke_weight, "small_smoke": args.small_smoke,
+        "small_smoke_px": args.small_smoke_px, "pos_weight": [round(float(v), 4) for v in pos_weight],
         "data": [str(d) for d in args.data],
         "data_command": [Dataset(d, "detection").manifest.get("command") for d in args.data],
         "data_samples": len(rgb),

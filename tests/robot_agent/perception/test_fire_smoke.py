@@ -145,3 +145,33 @@ def test_fine_tuning_on_two_sets_with_hard_negatives(rendered: Dataset, tmp_path
     assert FireSmokeDetector(out).probabilities(rendered.arrays["rgb"][0]).shape == (4, 120, 160)
     with pytest.raises(SystemExit):
         train_detector.main(["--data", str(rendered.root), "--out", str(out), "--hard-negatives", "3"])
+
+
+def test_small_smoke_pixels_mark_only_the_small_plumes() -> None:
+    from robot_agent.perception.train_detector import small_smoke_pixels
+
+    cls = np.zeros((1, 3, 120, 160), np.uint8)
+    cls[0, 1, 10:20, 10:20] = 1    # a 100 px wisp
+    cls[0, 1, 50:90, 50:100] = 1   # a 2000 px plume
+    cls[0, 0, 12:14, 12:14] = 1    # fire inside the wisp's box is not smoke
+    labels = [{"instances": [{"kind": "smoke", "box": [10, 10, 19, 19], "pixels": 100},
+                             {"kind": "smoke", "box": [50, 50, 99, 89], "pixels": 2000},
+                             {"kind": "fire", "box": [12, 12, 13, 13], "pixels": 4}]}]
+    small = small_smoke_pixels(cls, labels, max_px=300)
+    assert small.shape == (1, 120, 160) and small.sum() == 100
+    assert small[0, 10:20, 10:20].all() and not small[0, 50:90, 50:100].any()
+
+
+def test_training_with_small_smoke_weights(rendered: Dataset, tmp_path: Path) -> None:
+    import json
+
+    from robot_agent.perception import train_detector
+
+    out = tmp_path / "small.onnx"
+    assert train_detector.main(["--data", str(rendered.root), "--out", str(out), "--epochs", "1", "--seed", "0",
+                                "--width", "4", "--holdout", "0.2", "--small-smoke", "2",
+                                "--small-smoke-px", "400"]) == 0
+    sidecar = json.loads(out.with_suffix(".json").read_text())
+    assert sidecar["small_smoke"] == 2 and sidecar["small_smoke_px"] == 400
+    with pytest.raises(SystemExit):
+        train_detector.main(["--data", str(rendered.root), "--out", str(out), "--small-smoke", "-1"])
