@@ -92,7 +92,7 @@ def knowledge_facility_map(ctx: ToolContext, x: float, y: float,
         outside_zone: with standoff_m: only points outside this zone (a discharge zone to leave), at standoff_m or farther.
 
     Returns:
-        zone {id, kind} or null, equipment [{id, kind, distance_m, circuit, electrical}] nearest first, circuits (feeding that equipment), electrical (an electrical installation is there), suppression [{system_id, agent}] covering the zone, pipes [{pipe_id, medium, distance_m}], valves [{valve_id, pipe_id, distance_m, setpoint}], robot_distance_m and robot_zone (where the robot stands), and standoff_points [{xy, route_m (null: no route)}].
+        zone {id, kind} or null, equipment [{id, kind, xy (its centre), top_m (its top's height), distance_m (to its outline), circuit, electrical}] nearest first, circuits (feeding that equipment), electrical (an electrical installation is there), suppression [{system_id, agent}] covering the zone, pipes [{pipe_id, medium, distance_m}], valves [{valve_id, pipe_id, distance_m, setpoint}], robot_distance_m and robot_zone (where the robot stands), and standoff_points [{xy, route_m (null: no route)}].
     """
     f = ctx.facility
     here = f.zone_at(x, y)
@@ -102,8 +102,9 @@ def knowledge_facility_map(ctx: ToolContext, x: float, y: float,
     valves = [(distance(v.position, (x, y)), v, pipe) for pipe in f.pipes for v in pipe.valves]
     out: dict[str, Any] = {
         "zone": {"id": here.id, "kind": here.kind} if here else None,
-        "equipment": [{"id": e.id, "kind": e.kind, "distance_m": rounded(d, 1), "circuit": e.circuit,
-                       "electrical": electrical(f, e)} for d, e in near],
+        "equipment": [{"id": e.id, "kind": e.kind, "xy": xy_list(e.center), "top_m": rounded(e.elevation + e.size[2], 2),
+                       "distance_m": rounded(d, 1), "circuit": e.circuit, "electrical": electrical(f, e)}
+                      for d, e in near],
         "circuits": sorted({e.circuit for _, e in near if e.circuit}),
         "electrical": (here is not None and here.kind == "electrical") or any(electrical(f, e) for _, e in near),
         "suppression": [{"system_id": s.id, "agent": s.agent} for s in f.suppression if here and s.zone == here.id],

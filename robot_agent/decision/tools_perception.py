@@ -86,13 +86,14 @@ def perception_fire_smoke(ctx: ToolContext, x: float | None = None, y: float | N
         y: optional point to check, facility y in metres.
 
     Returns:
-        frame_age_s, frame {fires, max_fire_severity, smoke, max_smoke_severity}, fire_tracks and smoke_tracks [{track_id, position, severity, distance_m, age_s}], and for a point: point {in_view, distance_m, fire_there, smoke_there} (tracked within 3 m of it, or in the frame beyond depth range while it is in view).
+        robot [x, y, yaw], frame_age_s, frame {fires, max_fire_severity, smoke, max_smoke_severity}, fire_tracks and smoke_tracks [{track_id, position, severity, distance_m, age_s}], and for a point: point {in_view, distance_m, fire_there, smoke_there} (tracked within 3 m of it, or in the frame beyond depth range while it is in view).
     """
     p = ctx.percepts
     if (x is None) != (y is None):
         raise ToolError("give both x and y, or neither")
     frame = {kind: [s.severity for s in p.sightings if s.kind == kind] for kind in ("fire", "smoke")}
     out: dict[str, Any] = {
+        "robot": xy_list(p.pose),
         "frame_age_s": rounded(p.now - p.frame_stamp, 1) if math.isfinite(p.frame_stamp) else None,
         "frame": {"fires": len(frame["fire"]), "max_fire_severity": rounded(max(frame["fire"], default=0.0), 4),
                   "smoke": len(frame["smoke"]), "max_smoke_severity": rounded(max(frame["smoke"], default=0.0), 4)},

@@ -22,7 +22,8 @@ stage. Then act on what was found:
 
 Smoke is placed metres off (it drifts, and depth reads the wall behind a thin plume): a flame
 seen within SOURCE_RADIUS_M of an alerted smoke is taken for its source, placed, and alerted as
-the fire where it burns; the response then works on the flame's place.
+the fire where it burns; the response then works on the flame's place. With no flame in sight
+the robot first walks up the plume to look for it (`planner_smoke`), for at most SEEK_S.
 
 Smoke with no flame seen is the detector's least sure class, so it is never flooded on sight:
 only once it outlasted a power cut by LINGER_S; with nothing to cut it is watched for
@@ -40,11 +41,9 @@ from robot_agent.decision.context import XY, Incident
 from robot_agent.decision.reasoners.base import WAIT, Call, Decision, Finish, Step, Wait
 from robot_agent.decision.reasoners.history import History
 from robot_agent.decision.reasoners.moves import LOCOMOTION, fmt, standoff
+from robot_agent.decision.reasoners.planner_smoke import SOURCE_RADIUS_M, seek_source
 
 SITE_RADIUS_M = 5.0
-SOURCE_RADIUS_M = 10.0
-"""A flame this near an alerted smoke is taken for its source: smoke drifts and spreads under
-the roof, and the depth behind a thin plume is the wall's, so smoke is placed metres off."""
 MOVED_M = 3.0
 """A hazard placed this far from where it was alerted is alerted again where it is."""
 ISOLATE_RADIUS_M = 3.0
@@ -85,9 +84,11 @@ def nearest_track(rows: list[Mapping[str, Any]], xy: XY, within: float = 3.0) ->
     return min(near, key=lambda r: (r["position"][0] - xy[0]) ** 2 + (r["position"][1] - xy[1]) ** 2, default=None)
 
 
-def is_out(h: History, smoke_counts: bool) -> bool:
-    """The last OUT_LOOKS looks saw the fire's place and nothing burning there."""
-    looks = [s for s in h.calls(LOOK) if s.ok and "point" in s.data][-OUT_LOOKS:]
+def is_out(h: History, smoke_counts: bool, here: XY) -> bool:
+    """The last OUT_LOOKS looks at the fire's place (not at other places, a source searched for)
+    saw it and nothing burning there."""
+    looks = [s for s in h.calls(LOOK) if s.ok and "point" in s.data
+             and math.dist((float(s.arguments["x"]), float(s.arguments["y"])), here) <= MOVED_M][-OUT_LOOKS:]
     return len(looks) == OUT_LOOKS and all(
         s.data["point"]["in_view"] and not s.data["point"]["fire_there"]
         and not (smoke_counts and s.data["point"]["smoke_there"]) for s in looks)
@@ -204,10 +205,10 @@ def assess(h: History, inc: Incident, now: float) -> Decision | Fire:
         return Call(f"A flame {source['distance_m']} m from me, near the smoke I alerted: its source? Place it.",
                     "perception_depth_localize", {"track_id": source["track_id"]})
     placed = h.last("perception_depth_localize")
-    if _unread("knowledge_facility_map", h, placed, standoff_m=0.0):
+    if _unread("knowledge_facility_map", h, placed, standoff_m=0.0, radius_m=SITE_RADIUS_M):
         return Call(f"What burns at {fmt(here)}: zone, equipment, power circuits, suppression?",
                     "knowledge_facility_map", {"x": here[0], "y": here[1], "radius_m": SITE_RADIUS_M, "standoff_m": 0.0})
-    site = h.data("knowledge_facility_map", standoff_m=0.0)
+    site = h.data("knowledge_facility_map", standoff_m=0.0, radius_m=SITE_RADIUS_M)
     if _unread("reasoning_spill_hazard", h, placed):
         return Call("Could chemicals be involved?", "reasoning_spill_hazard", {"x": here[0], "y": here[1]})
     spill = h.data("reasoning_spill_hazard")
@@ -261,7 +262,19 @@ def electrical_first(f: Fire) -> Decision | None:
 
 
 def out(f: Fire) -> Decision | None:
-    return _wrap_up(f.h, f.inc, f.where) if is_out(f.h, smoke_counts=f.inc.hazard == "smoke") else None
+    if seek(f) is not None:  # looks at the alerted place miss a source burning elsewhere
+        return None
+    return _wrap_up(f.h, f.inc, f.where) if is_out(f.h, f.inc.hazard == "smoke", f.here) else None
+
+
+def seek(f: Fire) -> Decision | None:
+    """Smoke not placed on a flame (none seen, or one seen too far for depth): walk up the plume
+    to find its source (`planner_smoke`); not among chemicals, where the hazmat standoff keeps
+    the robot away."""
+    fix = f.h.data("perception_depth_localize")
+    if f.inc.hazard != "smoke" or (fix is not None and fix["kind"] == "fire") or f.discharged or f.spill["hazmat"]:
+        return None
+    return seek_source(f.h, f.inc, f.now)
 
 
 def tell_control_center(f: Fire) -> Decision | None:
@@ -385,7 +398,7 @@ def watch(f: Fire) -> Decision:
     return Wait(f"Stage {f.stage}; watch it: look again in {RECHECK_S:g} s.", RECHECK_S)
 
 
-RULES = (relocate, hazmat_first, electrical_first, out, tell_control_center, isolate_early, prepare_suppression,
+RULES = (relocate, hazmat_first, electrical_first, out, tell_control_center, isolate_early, prepare_suppression, seek,
          isolate_before_water, without_suppression, emergency_services, retreat_then_discharge, isolate_late, watch_closely,
          hand_over_smoke)
 """In order: the first that has something to do decides; else the robot watches."""

@@ -118,6 +118,8 @@ class FakeFire:
     """"smoke": its flame stays hidden, the camera sees only its smoke."""
     plume: XY | None = None
     """Where the camera also places its smoke (drifted off the flame), if anywhere."""
+    plume_z: float = 2.5
+    """The height depth places the smoke at (a machine's top, where the machine hides the plume)."""
 
     @property
     def out(self) -> bool:
@@ -333,12 +335,12 @@ class FakePlant:
         if plume is not None and in_view(p, plume):
             near = math.dist(p.pose[:2], plume) <= DEPTH_RANGE_M
             p.sightings.append(Sighting(Detection("smoke", (40, 10, 120, 60), 0.6, 2400), self.fire.s, "",
-                                        (*plume, 2.5) if near else None, None))
+                                        (*plume, self.fire.plume_z) if near else None, None))
             if near:
                 self._seen("smoke-1")
         if plume is not None and self._alive("smoke-1"):
             tracks.append(track("smoke-1", "smoke", plume, self._last_seen["smoke-1"], self._first_seen["smoke-1"],
-                                severity=self.fire.s, z=2.5))
+                                severity=self.fire.s, z=self.fire.plume_z))
         if self.fire is not None and self._alive("fire-1"):
             tracks.append(track("fire-1", self.fire.kind, self.fire.xy, self._last_seen["fire-1"],
                                 self._first_seen["fire-1"], severity=self.fire.s, z=0.6))

@@ -358,6 +358,40 @@ def test_smoke_alerted_off_its_flame_is_alerted_again_as_the_fire_where_it_burns
     assert r.outcome == "resolved" and plant.fire.out
 
 
+def test_smoke_placed_on_a_machine_in_front_of_its_fire_is_traced_up_the_plume_to_the_flame(facility) -> None:
+    # The seed-2 fire trial: cnc_07 burns at (20, 17); from east of cnc_08 (27, 17), which stands
+    # in front of it, depth places its smoke on cnc_08's top, 7 m off, and the flame is out of
+    # depth range. The robot walks up the plume and finds it.
+    from robot_agent.decision.reasoners.planner_smoke import SEEK_NEAR_M, SEEK_S
+    from tests.robot_agent.decision.fakes import FakeFire, FakePlant
+    flame, plume = (20.0, 17.0), (26.8, 17.3)
+    plant = FakePlant(facility, (31.5, 18.8, math.radians(-162.0)), now=30.0).with_fire(
+        FakeFire(flame, "production_floor", "circuit_cnc_b", s=0.02, plume=plume, plume_z=2.2))
+    plant.advance(1.0)
+    inc = Incident("g1_1-1", "smoke", (*plume, 2.2), plant.percepts.now, 0.02, 0, "smoke", "smoke-1")
+    r = run_response(plant, inc, PLANNER, 300)
+    walks = [s for s in r.steps if s.tool == "actuation_locomotion" and s.arguments.get("action") == "go_to"]
+    assert (walks[0].arguments["face_x"], walks[0].arguments["face_y"]) == flame  # cnc_07, beyond cnc_08, first
+    found = r.steps[first(r, "actuation_alert", to="control_center", hazard="fire")]
+    assert math.dist((found.arguments["x"], found.arguments["y"]), flame) < 1.0
+    assert found.stamp - inc.opened_at < SEEK_S
+    fires = [a for a in plant.logged("alert") if a["hazard"] == "fire"]
+    assert fires and math.dist(fires[0]["position"][:2], flame) < 1.0
+    closest = min(math.dist(q[4], flame) for q in plant.requests)
+    assert ("isolate_power", "circuit_cnc_b") in actions(plant) and closest >= SEEK_NEAR_M - 0.6
+    assert r.outcome == "resolved" and plant.fire.out
+
+
+def test_the_search_for_a_smoke_source_ends_after_its_budget(facility) -> None:
+    from robot_agent.decision.reasoners.planner_smoke import SEEK_S
+    plant, inc = _smoke_scene(facility, (27.0, 12.5), "production_floor", "circuit_conveyor", (27.0, 17.5, -math.pi / 2))
+    r = run_response(plant, inc, PLANNER, 400)
+    looks = [s for s in r.steps if s.tool == "perception_fire_smoke" and (s.arguments.get("x"), s.arguments.get("y"))
+             != (r.steps[0].arguments["x"], r.steps[0].arguments["y"])]
+    assert looks and max(s.stamp for s in looks) - inc.opened_at < SEEK_S  # it looked elsewhere, for a while
+    assert any(q[1] == "suppress" for q in plant.requests) and r.outcome == "resolved"
+
+
 def test_smoke_alone_among_chemicals_calls_the_fire_brigade_and_is_not_flooded(facility) -> None:
     from robot_agent.decision.reasoners.planner_fire import SMOKE_WATCH_S
     plant, inc = _smoke_scene(facility, (50.0, 31.5), "chemical_storage", None, (47.0, 32.0, 0.0))
