@@ -7,7 +7,9 @@ processes raising --rate alerts/s in all through the robots' real AlertSenders f
 --seconds, then draining. It reports the alerts raised, stored and lost, the drain time,
 every process's peak RSS (VmHWM) and its RSS growth over the storm (highest RSS in the
 storm's second half less the highest in its first half, sampled from /proc every second),
-the robot states per robot and second, and whether every process was alive at the end.
+the robot states per robot and second, the state traffic (RobotState, RobotPose, RobotPath:
+messages per robot and second, mean and largest bytes), the load average before and after,
+and whether every process was alive at the end.
 
     python bench/bench_load.py [--robots 20] [--seconds 300] [--rate 20] [--senders 4]
                                [--agent-control-rate HZ] [--json PATH]
@@ -32,7 +34,7 @@ from tests.deploy.load import run_load
 
 
 def report(res: dict[str, Any]) -> str:
-    """The result as docs/BENCHMARKS.md shows it: three lines and a table."""
+    """The result as docs/BENCHMARKS.md shows it: four lines and a table."""
     a, st = res["alerts"], res["states_per_robot_s"]
     run = (f"{res['robots']} agents, {res['seconds']:.0f} s storm at {res['rate']:g} alerts/s (achieved "
            f"{a['achieved_rate']}), {res['senders']} sender processes; fleet up after {res['up_after_s']} s")
@@ -41,9 +43,15 @@ def report(res: dict[str, Any]) -> str:
     fleet = (f"robot states per robot and second during the storm: {st['min']} to {st['max']}; robots patrolling "
              f"at its start {res['robots_patrolling']['at_start']}, during it {res['robots_patrolling']['during_storm']}; lost by the control center (5 s without a state): "
              f"{res['robots_lost_by_the_center']}; all alive at the end: {all(res['alive'].values())}")
+    traffic = "traffic during the storm: " + "; ".join(
+        f"{kind} {t['per_robot_s']}/s per robot, {t['mean_bytes']} B mean, {t['max_bytes']} B largest"
+        for kind, t in res["state_traffic"].items())
     table = ["| process | peak RSS (MiB) | RSS growth over the storm (MiB) |", "|---|---:|---:|"]
     table += [f"| {name} | {m['peak']} | {m['growth']} |" for name, m in res["memory_mib"].items()]
-    return "\n".join([run, alerts, fleet, "", *table])
+    during = res["load_average"]
+    load = (f"load average (1 min) {res['load_before']:.1f} before the fleet, {during['storm_start']:.1f} as the storm "
+            f"started, {during['storm_end']:.1f} as it ended, {res['load_after']:.1f} after")
+    return "\n".join([run, alerts, fleet, traffic, load, "", *table])
 
 
 def main(argv: list[str] | None = None) -> None:

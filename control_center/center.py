@@ -242,7 +242,7 @@ class ControlCenter:
             rec = self.registry.record(r)
             goal = self.goals.task(r)
             task = goal or self._tasks.get(r)
-            views.append(RobotView(rec.state, task.task_id if task else "", rec.last_seen, goal))
+            views.append(RobotView(rec.state, task.task_id if task else "", rec.last_seen, goal, rec.path))
         visits = {cp: v.stamp for cp, v in self.registry.last_visits.items()}
         return FleetSnapshot(now, self.config.sync, tuple(views), visits)
 

@@ -1,11 +1,11 @@
-"""The fleet registry: which robots are live, their latest state, and checkpoint visits.
+"""The fleet registry: which robots are live, their latest state and path, and checkpoint visits.
 
 Zenoh callbacks run on zenoh's threads and only enqueue. The control center's loop calls
 `update(now)` once per tick; it drains the queue and applies events grouped by robot id in
 sorted order (arrival order within a robot), so a sync run sees the same sequence of
-changes every time. In real time only each robot's newest state waits for the loop: a state
-is a snapshot (its `visited` carries the visits before it), and queuing every one let a loop
-held up by an alert storm fall behind without bound (docs/RELIABILITY.md, guarantee 10).
+changes every time. In real time only each robot's newest state and path wait for the loop:
+each is a snapshot (a state's `visited` carries the visits before it), and queuing every one
+let a loop held up by an alert storm fall behind without bound (docs/RELIABILITY.md, guarantee 10).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import zenoh
 
 from shared.codec import WireError
 from shared.keys import Keys
-from shared.messages import CheckpointVisit, RobotState, check_id
+from shared.messages import CheckpointVisit, RobotPath, RobotState, check_id
 from shared.transport import DropCounter, typed_handler
 
 log = logging.getLogger(__name__)
@@ -37,12 +37,14 @@ class RobotRecord:
         token: its liveliness token is present.
         state: its latest RobotState, None until one arrives.
         last_seen: fleet time of the tick at which its latest state was taken in.
+        path: its latest RobotPath's points, () until one arrives.
     """
 
     robot_id: str
     token: bool = False
     state: RobotState | None = None
     last_seen: float = 0.0
+    path: tuple[tuple[float, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -67,8 +69,8 @@ class RegistryUpdate:
 @dataclass(frozen=True)
 class _Event:
     robot_id: str
-    kind: str  # "token", "state" or "visit"
-    payload: bool | RobotState | CheckpointVisit
+    kind: str  # "token", "state", "path" or "visit"
+    payload: bool | RobotState | RobotPath | CheckpointVisit
 
 
 class FleetRegistry:
@@ -99,8 +101,8 @@ class FleetRegistry:
         self._live: set[str] = set()
         self._last_visit: dict[str, CheckpointVisit] = {}
         self._subscribers: list[zenoh.Subscriber] = []
-        self._newest: dict[str, RobotState] = {}
-        """Real time: robot id -> its newest state not yet taken in."""
+        self._newest: dict[tuple[str, str], _Event] = {}
+        """Real time: (robot id, "state" or "path") -> its newest not yet taken in."""
         self._newest_lock = threading.Lock()
 
     # ------------------------------------------------------------- zenoh side
@@ -111,6 +113,8 @@ class FleetRegistry:
             session.liveliness().declare_subscriber(self.keys.alive("*"), self._on_token, history=True),
             session.declare_subscriber(
                 self.keys.state("*"), typed_handler(RobotState, self.on_state, self.drops)),
+            session.declare_subscriber(
+                self.keys.path("*"), typed_handler(RobotPath, self.on_path, self.drops)),
             session.declare_subscriber(
                 self.keys.checkpoint("*"), typed_handler(CheckpointVisit, self.on_visit, self.drops)),
         ]
@@ -137,13 +141,20 @@ class FleetRegistry:
 
     def on_state(self, key: str, msg: RobotState) -> None:
         """Enqueue a RobotState that arrived on `key` (thread-safe)."""
-        if not self._key_matches(key, msg.robot_id):
-            return
-        if self.lockstep:  # every state, each taken in at its own tick
-            self._queue.put(_Event(msg.robot_id, "state", msg))
+        if self._key_matches(key, msg.robot_id):
+            self._offer(_Event(msg.robot_id, "state", msg))
+
+    def on_path(self, key: str, msg: RobotPath) -> None:
+        """Enqueue a RobotPath that arrived on `key` (thread-safe)."""
+        if self._key_matches(key, msg.robot_id):
+            self._offer(_Event(msg.robot_id, "path", msg))
+
+    def _offer(self, event: _Event) -> None:
+        if self.lockstep:  # every one, each taken in at its own tick
+            self._queue.put(event)
         else:
             with self._newest_lock:
-                self._newest[msg.robot_id] = msg
+                self._newest[(event.robot_id, event.kind)] = event
 
     def on_visit(self, key: str, msg: CheckpointVisit) -> None:
         """Enqueue a CheckpointVisit that arrived on `key` (thread-safe)."""
@@ -169,7 +180,7 @@ class FleetRegistry:
                 break
         with self._newest_lock:
             newest, self._newest = self._newest, {}
-        events += [_Event(r, "state", s) for r, s in newest.items()]
+        events += newest.values()
         if self.lockstep:
             events, self._held = _split_before(events, now)
         events.sort(key=lambda e: e.robot_id)  # stable: arrival order kept within a robot
@@ -178,6 +189,8 @@ class FleetRegistry:
             rec = self._robots.setdefault(e.robot_id, RobotRecord(e.robot_id))
             if e.kind == "token":
                 rec.token = bool(e.payload)
+            elif e.kind == "path":
+                rec.path = tuple(e.payload.points)
             elif e.kind == "state":
                 rec.state, rec.last_seen = e.payload, now
                 # A state carries the robot's recent visits too: a lost CheckpointVisit heals.

@@ -17,12 +17,14 @@ class RobotView:
         assigned_task: the task id the control center assigned it, "" when none.
         last_seen: fleet time its latest state was taken in.
         goal: the goal the control center holds it to, None while it patrols.
+        path: its planned path's corners, (x, y) in metres, from its latest RobotPath.
     """
 
     state: RobotState
     assigned_task: str = ""
     last_seen: float = 0.0
     goal: GoalTask | None = None
+    path: tuple[tuple[float, float], ...] = ()
 
 
 @dataclass(frozen=True)

@@ -298,8 +298,8 @@ class WebMap:
             nodes.frame.position = (pose[0], pose[1], 0.0)
             nodes.frame.wxyz = yaw_to_wxyz(pose[2])
             nodes.pose = pose
-        path = tuple((round(x, 2), round(y, 2)) for x, y in s.path)
-        # Paths can hold hundreds of points and change every tick: send them at PATH_RATE.
+        path = tuple((round(x, 2), round(y, 2)) for x, y in view.path)
+        # Paths change with every re-plan: send them at PATH_RATE.
         if path != nodes.path_points and time.monotonic() - nodes.path_sent >= 1.0 / PATH_RATE:
             nodes.path_sent = time.monotonic()
             if len(path) >= 2:

@@ -18,7 +18,6 @@ from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import zenoh
 
 from robot_agent.action.actuation import BmsClient
@@ -51,19 +50,17 @@ from robot_agent.planning.obstacle_layer import ObstacleLayer
 from robot_agent.planning.occupancy import OccupancyGrid
 from robot_agent.planning.zone_cells import ZoneCells
 from robot_agent.responder import Responder
+from robot_agent.state_publisher import StatePublisher
 from shared.clock import Clock, RealtimeClock, SyncClock
 from shared.facility import Checkpoint, Facility, FacilityError, load_facility
 from shared.g1 import G1_BODY_RADIUS, G1_MAX_LATERAL_SPEED, G1_MAX_YAW_RATE, G1_PATROL_SPEED
 from shared.keys import Keys
 from shared.messages import (
-    MAX_PATH_POINTS, MAX_RECENT_VISITS, Alert, CheckpointVisit, ClockTick, Odometry, PatrolTask, Pose2D, RgbdFrame,
-    GoalTask, RobotState, ThermalFrame, TraceStep, check_id,
+    MAX_RECENT_VISITS, Alert, CheckpointVisit, ClockTick, Odometry, PatrolTask, Pose2D, RgbdFrame,
+    GoalTask, RobotPose, RobotState, ThermalFrame, TraceStep, check_id,
 )
-from shared.codec import encode
 from shared.signing import KeyFileError, key_of
-from shared.transport import (
-    DropCounter, add_transport_args, declare_publisher, open_session, put, transport_from_args, typed_handler, wait_matched,
-)
+from shared.transport import DropCounter, add_transport_args, open_session, put, transport_from_args, typed_handler
 
 log = logging.getLogger("robot_agent")
 SENSOR_WAIT_S = 30.0
@@ -87,6 +84,9 @@ KEEP_OUT = "keep_out"
 """The legs' owner while the robot walks out of a closed zone."""
 FALL_SEVERITY = 0.4
 """A fallen robot's alert: it is out of service, but no hazard to people (below dispatch's 0.5)."""
+REVISIT_S = 30.0
+"""A robot whose next checkpoint is the one it stands at (a loop of one) visits it again after
+this long, not at every tick (20 CheckpointVisits a second, its states full of them)."""
 
 
 @dataclass(frozen=True)
@@ -160,7 +160,7 @@ class AgentConfig:
 class _Inbox:
     """The latest sensor data and tasks, filled by Zenoh callbacks, drained by the loop.
 
-    In lockstep (sync) mode a task (or another robot's state) stamped at the current tick or
+    In lockstep (sync) mode a task (or another robot's pose) stamped at the current tick or
     later waits for the next tick: the control center works on tick n while we do, so whether
     its tick-n task has arrived yet is a race, and holding it makes the run a function of the
     seed. (Sensor data needs no such rule: the simulator publishes it before the tick itself.)
@@ -174,7 +174,7 @@ class _Inbox:
         self.thermal: ThermalFrame | None = None
         self._tasks: list[PatrolTask] = []
         self._goals: list[GoalTask] = []
-        self._states: dict[str, deque[RobotState]] = {}
+        self._poses: dict[str, deque[RobotPose]] = {}
 
     def put(self, attr: str, value: object) -> None:
         with self._lock:
@@ -206,16 +206,16 @@ class _Inbox:
             self._goals = [g for g in self._goals if g not in due]
             return due
 
-    def put_state(self, state: RobotState) -> None:
+    def put_pose(self, pose: RobotPose) -> None:
         with self._lock:
-            self._states.setdefault(state.robot_id, deque(maxlen=4)).append(state)  # 10 Hz: the last 0.4 s
+            self._poses.setdefault(pose.robot_id, deque(maxlen=2)).append(pose)  # the newest, and one due before it
 
     def fleet(self, now: float, me: str) -> dict[str, tuple[float, float]]:
-        """The other robots' latest positions, from states due at `now` (as tasks)."""
+        """The other robots' latest positions, from poses due at `now` (as tasks)."""
         with self._lock:
-            due = {rid: [s for s in states if not (self._lockstep and s.stamp >= now)]
-                   for rid, states in self._states.items() if rid != me}
-        return {rid: (states[-1].pose.x, states[-1].pose.y) for rid, states in sorted(due.items()) if states}
+            due = {rid: [p for p in poses if not (self._lockstep and p.stamp >= now)]
+                   for rid, poses in self._poses.items() if rid != me}
+        return {rid: (poses[-1].pose.x, poses[-1].pose.y) for rid, poses in sorted(due.items()) if poses}
 
     def take(self, now: float) -> tuple[Odometry | None, RgbdFrame | None, PatrolTask | None]:
         """The latest odometry, a frame not taken before, and the newest task due at `now`."""
@@ -289,7 +289,6 @@ class Agent:
         self.drops = DropCounter()
         self._inbox = inbox = _Inbox(lockstep=config.sync)
         self._last_frame_stamp = -1.0
-        self._state_every = max(1, round(config.control_rate / config.state_rate))
         self._subs = [
             session.declare_subscriber(keys.sensor(rid, "odom"), typed_handler(
                 Odometry, lambda _k, m: inbox.put("odom", m), self.drops)),
@@ -301,8 +300,10 @@ class Agent:
                 PatrolTask, lambda _k, m: inbox.put_task(m), self.drops)),
             session.declare_subscriber(keys.goal(rid), typed_handler(
                 GoalTask, lambda _k, m: inbox.put_goal(m), self.drops)),
-            session.declare_subscriber(keys.state("*"), typed_handler(
-                RobotState, lambda k, m: inbox.put_state(m) if keys.robot_of(k) == m.robot_id else None, self.drops)),
+            # Where the others stand (a fire response waits for its discharge zone to clear): their
+            # 2 Hz poses, not their 10 Hz states, which only the control center needs.
+            session.declare_subscriber(keys.pose("*"), typed_handler(
+                RobotPose, lambda k, m: inbox.put_pose(m) if keys.robot_of(k) == m.robot_id else None, self.drops)),
             # The fleet's fire alerts and ends of responses: which zones another robot may flood.
             session.declare_subscriber(keys.alert("*"), typed_handler(
                 Alert, lambda _k, m: self.fire_zones.hear(m), self.drops)),
@@ -310,12 +311,12 @@ class Agent:
                 TraceStep, lambda k, m: self.fire_zones.hear(m) if keys.robot_of(k) == m.robot_id else None,
                 self.drops)),
         ]
-        self._state_pub = declare_publisher(session, keys.state(rid))
+        self.reporter = StatePublisher(session, keys, rid, round(config.control_rate / config.state_rate))
         self._token = session.liveliness().declare_token(keys.alive(rid))
 
     def wait_listeners(self, timeout: float) -> bool:
         """Wait until someone (the control center) subscribes to this robot's state."""
-        return wait_matched([self._state_pub], timeout)
+        return self.reporter.wait_listeners(timeout)
 
     def step(self, tick: ClockTick) -> None:
         """One control period, at the tick's fleet time."""
@@ -346,8 +347,7 @@ class Agent:
         velocity = (odom.twist.vx, odom.twist.vy, odom.twist.wz)
         if self._watch_fall(odom, now):
             self.locomotion.command(0.0, 0.0, 0.0, now)  # nothing to walk on until stood up
-            if tick.tick % self._state_every == 0:
-                self._publish_state(odom, now)
+            self._publish_state(tick.tick, odom, now)
             return
         self.fire_zones.take_in(now)
         looked = None
@@ -358,8 +358,7 @@ class Agent:
                                self._inbox.fleet(now, self.config.robot_id), self.watch, looked)
         self.responder.step(now)
         self.locomotion.command(*self._drive(pose, velocity, now), now)
-        if tick.tick % self._state_every == 0:
-            self._publish_state(odom, now)
+        self._publish_state(tick.tick, odom, now)
 
     def _watch_fall(self, odom: Odometry, now: float) -> bool:
         """Whether the robot lies fallen; alert when it has just fallen."""
@@ -467,6 +466,9 @@ class Agent:
             return 0.0, 0.0, 0.0
         if self._looks:
             return self._look(pose, velocity, now)
+        if patrol.reached(pose[0], pose[1]) and self._just_visited(patrol.goal.id, now):
+            patrol.goal_since = now  # holding at it is not being overdue
+            return 0.0, 0.0, 0.0
         if patrol.reached(pose[0], pose[1]):
             visit = CheckpointVisit(robot_id=self.config.robot_id, checkpoint_id=patrol.goal.id, stamp=now)
             self.visits = [*self.visits[-(MAX_RECENT_VISITS - 1):], visit]
@@ -488,6 +490,11 @@ class Agent:
         else:
             return 0.0, 0.0, 0.0
         return self.legs.drive(patrol, Intent(goal=patrol.goal.position), pose, velocity)
+
+    def _just_visited(self, checkpoint_id: str, now: float) -> bool:
+        """The robot's last visit was to this checkpoint, under REVISIT_S ago."""
+        last = self.visits[-1] if self.visits else None
+        return last is not None and last.checkpoint_id == checkpoint_id and now - last.stamp < REVISIT_S
 
     def _look(self, pose: tuple[float, float, float], velocity: tuple[float, float, float],
               now: float) -> tuple[float, float, float]:
@@ -512,24 +519,23 @@ class Agent:
                 self.patrol.advance(now)
         return command
 
-    def _publish_state(self, odom: Odometry, now: float) -> None:
-        path = self.navigator.path_xy
-        if len(path) > MAX_PATH_POINTS:
-            path = path[np.linspace(0, len(path) - 1, MAX_PATH_POINTS).astype(int)]
+    def _publish_state(self, tick: int, odom: Odometry, now: float) -> None:
+        self.reporter.publish(tick, lambda: self._state(odom, now), lambda: self.navigator.path_xy)
+
+    def _state(self, odom: Odometry, now: float) -> RobotState:
         held = self.held.task
         goal = self.patrol.goal if held is None else None
         responding = self._exit is not None or self.responder.busy or held is not None
-        self._state_pub.put(encode(RobotState(
+        return RobotState(
             robot_id=self.config.robot_id, stamp=now,
             pose=Pose2D(x=odom.pose.x, y=odom.pose.y, yaw=odom.pose.yaw),
             twist=self.locomotion.last,
             mode="fallen" if self._down else "dispatched" if responding else "patrol" if goal else "idle",
             task_id=held.task_id if held is not None else self.patrol.task_id,
             goal_checkpoint=goal.id if goal else "",
-            path=[(round(float(x), 2), round(float(y), 2)) for x, y in path],
             visited=self.visits,
             battery=odom.battery,
-        )))
+        )
 
     def close(self) -> None:
         self.locomotion.command(0.0, 0.0, 0.0, 0.0)
@@ -541,7 +547,7 @@ class Agent:
         if self._personnel is not None:
             self._personnel.close()
         self._token.undeclare()
-        self._state_pub.undeclare()
+        self.reporter.close()
         for sub in self._subs:
             sub.undeclare()
 

@@ -18,7 +18,11 @@ from typing import Any, TypeVar
 
 import msgpack
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+"""The envelope's `v` the fleet writes; it goes up when a message's format changes (2: RobotState
+lost its path to RobotPath and keeps 8 visits, not 32). A receiver takes a message of any
+version from the one its type's format dates from (`message(since=...)`): an alert left in a
+robot's outbox by the code before still reads, a RobotState of version 1 does not."""
 MAX_MESSAGE_BYTES = 8 * 1024 * 1024
 """Largest payload accepted: a 640x480 JPEG plus 16-bit depth stays well under it."""
 
@@ -65,15 +69,23 @@ def bounded(
 
 
 _REGISTRY: dict[str, type] = {}
+_SINCE: dict[str, int] = {}
+"""Type name -> the schema version its current format dates from."""
 
 
-def message(cls: type[M]) -> type[M]:
-    """Class decorator: a frozen dataclass registered as a wire message under its name."""
-    dc = dataclasses.dataclass(frozen=True, kw_only=True)(cls)
-    if dc.__name__ in _REGISTRY:
-        raise TypeError(f"duplicate message name {dc.__name__}")
-    _REGISTRY[dc.__name__] = dc
-    return dc
+def message(cls: type[M] | None = None, *, since: int = 1) -> Any:
+    """Class decorator, `@message` or `@message(since=N)`: a frozen dataclass registered as a
+    wire message under its name, whose format is that of schema version `since` on."""
+    def register(c: type[M]) -> type[M]:
+        dc = dataclasses.dataclass(frozen=True, kw_only=True)(c)
+        if dc.__name__ in _REGISTRY:
+            raise TypeError(f"duplicate message name {dc.__name__}")
+        if not 1 <= since <= SCHEMA_VERSION:
+            raise TypeError(f"{dc.__name__}: since={since} outside 1..{SCHEMA_VERSION}")
+        _REGISTRY[dc.__name__], _SINCE[dc.__name__] = dc, since
+        return dc
+
+    return register if cls is None else register(cls)
 
 
 def message_types() -> dict[str, type]:
@@ -114,11 +126,15 @@ def decode(data: bytes, expected: type[M] | None = None) -> M:
         raise WireError(f"not msgpack: {exc}") from None
     if not isinstance(raw, dict) or set(raw) != {_VERSION_KEY, _TYPE_KEY, _BODY_KEY}:
         raise WireError("not a wire envelope (expected keys v, t, d)")
-    if type(raw[_VERSION_KEY]) is not int or raw[_VERSION_KEY] != SCHEMA_VERSION:  # not 1.0, True
-        raise WireError(f"schema version {reprlib.repr(raw[_VERSION_KEY])}, expected {SCHEMA_VERSION}")
+    version = raw[_VERSION_KEY]
+    if type(version) is not int or not 1 <= version <= SCHEMA_VERSION:  # not 1.0, True
+        raise WireError(f"schema version {reprlib.repr(version)}, expected 1 .. {SCHEMA_VERSION}")
     cls = _REGISTRY.get(raw[_TYPE_KEY]) if isinstance(raw[_TYPE_KEY], str) else None
     if cls is None:
         raise WireError(f"unknown message type {reprlib.repr(raw[_TYPE_KEY])}")
+    if version < _SINCE[cls.__name__]:
+        raise WireError(f"{cls.__name__} of schema version {version}: its format is version "
+                        f"{_SINCE[cls.__name__]}'s")
     if expected is not None and cls is not expected:
         raise WireError(f"got {cls.__name__}, expected {expected.__name__}")
     return _from_wire(cls, raw[_BODY_KEY], cls.__name__)

@@ -36,6 +36,14 @@ class Keys:
     def state(self, robot_id: str = "*") -> str:
         return self._robot_or_wild(robot_id, "state")
 
+    def pose(self, robot_id: str = "*") -> str:
+        """The robot's RobotPose, for the other robots."""
+        return self._robot_or_wild(robot_id, "pose")
+
+    def path(self, robot_id: str = "*") -> str:
+        """The robot's RobotPath (planned path), for the map."""
+        return self._robot_or_wild(robot_id, "path")
+
     def sensor(self, robot_id: str, kind: str) -> str:
         if kind not in ("rgbd", "thermal", "odom", "lowstate"):
             raise ValueError(f"unknown sensor kind {kind!r}")

@@ -17,7 +17,8 @@ ID_PATTERN = re.compile(r"^[A-Za-z0-9_\-]{1,48}$")
 
 MAX_PATH_POINTS = 512
 MAX_IMAGE_BYTES = 4 * 1024 * 1024
-MAX_RECENT_VISITS = 32
+MAX_RECENT_VISITS = 8
+"""A state's visits heal a lost CheckpointVisit; a few cover minutes of patrol at 10 states/s."""
 
 ROBOT_MODES = ("idle", "patrol", "dispatched", "charging", "fallen", "stopped")
 
@@ -225,9 +226,12 @@ class RgbdFrame:
         check_id(self.robot_id, "robot_id")
 
 
-@message
+@message(since=2)
 class RobotState:
-    """What a robot agent says about itself at 10 Hz (`robot/{id}/state`).
+    """What a robot agent says about itself at 10 Hz (`robot/{id}/state`), for the control center.
+
+    Small on purpose (well under 1 KiB): the planned path travels on its own key at a low rate
+    (RobotPath), and the other robots hear only the pose (RobotPose).
 
     Attributes:
         robot_id: the robot.
@@ -237,7 +241,6 @@ class RobotState:
         mode: one of ROBOT_MODES.
         task_id: the task being executed, "" when none.
         goal_checkpoint: the checkpoint being walked to, "" when none.
-        path: the planned global path, world (x, y) points, at most MAX_PATH_POINTS.
         visited: the most recent checkpoint visits, oldest first (at most MAX_RECENT_VISITS;
             the full history travels as CheckpointVisit events).
         battery: state of charge, 0..1.
@@ -250,7 +253,6 @@ class RobotState:
     mode: str = bounded("idle", max_len=16)
     task_id: str = bounded("", max_len=64)
     goal_checkpoint: str = bounded("", max_len=64)
-    path: list[tuple[float, float]] = bounded(default_factory=list, max_len=MAX_PATH_POINTS)
     visited: list[CheckpointVisit] = bounded(default_factory=list, max_len=MAX_RECENT_VISITS)
     battery: float = bounded(1.0, lo=0.0, hi=1.0)
 
@@ -258,6 +260,43 @@ class RobotState:
         check_id(self.robot_id, "robot_id")
         if self.mode not in ROBOT_MODES:
             raise ValueError(f"mode {self.mode!r} not one of {ROBOT_MODES}")
+
+
+@message(since=2)
+class RobotPose:
+    """Where a robot stands, for the other robots (`robot/{id}/pose`, 2 Hz).
+
+    Attributes:
+        robot_id: the robot.
+        stamp: fleet time.
+        pose: estimated base pose.
+    """
+
+    robot_id: str
+    stamp: float = bounded(lo=0.0)
+    pose: Pose2D
+
+    def __post_init__(self) -> None:
+        check_id(self.robot_id, "robot_id")
+
+
+@message(since=2)
+class RobotPath:
+    """The robot's planned global path, for the map (`robot/{id}/path`): sent when it changes.
+
+    Attributes:
+        robot_id: the robot.
+        stamp: fleet time.
+        points: facility-frame (x, y) points from the robot to its goal, metres, reduced to
+            the path's corners (at most MAX_PATH_POINTS); empty when the robot plans no path.
+    """
+
+    robot_id: str
+    stamp: float = bounded(lo=0.0)
+    points: list[tuple[float, float]] = bounded(default_factory=list, max_len=MAX_PATH_POINTS)
+
+    def __post_init__(self) -> None:
+        check_id(self.robot_id, "robot_id")
 
 
 @message

@@ -36,6 +36,12 @@ class TransportConfig:
         password: password for it.
         multicast_scouting: discover peers by UDP multicast; off by default so that a
             process only talks to the endpoints it was given.
+        shared_memory: let zenoh hand payloads over 3 KiB to processes on the same machine
+            through shared memory. Off by default: every receiver (the router, the control
+            center) maps and locks each sender's 16 MiB pool for as long as it runs, and keeps it
+            after that sender exits (eclipse-zenoh/zenoh#2787), which put 280 MiB of every
+            process's resident memory under 20 agents on one machine; payloads handed over that
+            way also skip the link's TLS. Across machines it never applies.
     """
 
     mode: str = "peer"
@@ -48,6 +54,7 @@ class TransportConfig:
     user: str | None = None
     password: str | None = None
     multicast_scouting: bool = False
+    shared_memory: bool = False
     extra: dict[str, Any] = field(default_factory=dict)
     """Further zenoh config entries, key path to JSON value."""
 
@@ -64,6 +71,7 @@ class TransportConfig:
         entries: dict[str, Any] = {"mode": self.mode}
         if not self.multicast_scouting:
             entries["scouting/multicast/enabled"] = False
+        entries["transport/shared_memory/enabled"] = self.shared_memory
         if self.connect:
             entries["connect/endpoints"] = list(self.connect)
         if self.listen:
@@ -100,6 +108,9 @@ def add_transport_args(parser: argparse.ArgumentParser, default_mode: str = "pee
     g.add_argument("--zenoh-user", default=None)
     g.add_argument("--zenoh-password-file", default=None, metavar="FILE",
                    help="file holding the zenoh password (kept off the command line)")
+    g.add_argument("--zenoh-shm", action="store_true",
+                   help="hand large payloads to processes on this machine through shared memory "
+                        "(off: each receiver would keep every sender's 16 MiB pool resident)")
 
 
 def transport_from_args(args: argparse.Namespace) -> TransportConfig:
@@ -118,6 +129,7 @@ def transport_from_args(args: argparse.Namespace) -> TransportConfig:
         tls_key=args.tls_key,
         user=args.zenoh_user,
         password=password,
+        shared_memory=args.zenoh_shm,
     )
 
 

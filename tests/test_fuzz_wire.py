@@ -33,7 +33,7 @@ from hypothesis import strategies as st
 
 from control_center.alerts import ack_key, resolve_key
 from control_center.registry import FleetRegistry
-from shared.codec import WireError, decode, encode
+from shared.codec import SCHEMA_VERSION, WireError, decode, encode
 from shared.keys import Keys
 from shared.messages import (
     Alert,
@@ -52,6 +52,8 @@ from shared.messages import (
     PatrolTask,
     Pose2D,
     RgbdFrame,
+    RobotPath,
+    RobotPose,
     RobotState,
     ThermalFrame,
     TickDone,
@@ -79,8 +81,9 @@ def _samples(rid: str) -> dict[type, object]:
     visit = CheckpointVisit(robot_id=rid, checkpoint_id="cp_1", stamp=5.0)
     return {
         RobotState: RobotState(robot_id=rid, stamp=5.0, pose=pose, twist=twist, mode="patrol",
-                               task_id="t1", goal_checkpoint="cp_1", path=[(1.0, 2.0), (3.0, 4.0)],
-                               visited=[visit]),
+                               task_id="t1", goal_checkpoint="cp_1", visited=[visit]),
+        RobotPose: RobotPose(robot_id=rid, stamp=5.0, pose=pose),
+        RobotPath: RobotPath(robot_id=rid, stamp=5.0, points=[(1.0, 2.0), (3.0, 4.0)]),
         Odometry: Odometry(robot_id=rid, stamp=5.0, pose=pose, twist=twist),
         RgbdFrame: RgbdFrame(robot_id=rid, stamp=5.0,
                              intrinsics=CameraIntrinsics(width=4, height=3, fx=2.0, fy=2.0, cx=2.0, cy=1.5),
@@ -122,7 +125,8 @@ def _subscribed_keys() -> list[tuple[str, type]]:
     """(key, the type its subscribers expect) for every key some fleet process subscribes to."""
     out: list[tuple[str, type]] = []
     for rid in (*ROBOTS, "ghost", "g1_9"):
-        out += [(KEYS.state(rid), RobotState), (KEYS.sensor(rid, "odom"), Odometry),
+        out += [(KEYS.state(rid), RobotState), (KEYS.pose(rid), RobotPose), (KEYS.path(rid), RobotPath),
+                (KEYS.sensor(rid, "odom"), Odometry),
                 (KEYS.sensor(rid, "rgbd"), RgbdFrame), (KEYS.sensor(rid, "thermal"), ThermalFrame),
                 (KEYS.cmd_vel(rid), VelocityCommand), (KEYS.task(rid), PatrolTask), (KEYS.goal(rid), GoalTask),
                 (KEYS.checkpoint(rid), CheckpointVisit), (KEYS.trace(rid), TraceStep),
@@ -209,13 +213,13 @@ def hostile(draw: st.DrawFn, key: str, cls: type, rid: str) -> tuple[str, bytes 
             del body[field]
         else:
             body[field] = draw(HOSTILE_SCALARS)
-        return category, msgpack.packb({"v": 1, "t": cls.__name__, "d": body})
+        return category, msgpack.packb({"v": SCHEMA_VERSION, "t": cls.__name__, "d": body})
     if category == "bad_envelope":
-        env: dict = {"v": 1, "t": cls.__name__, "d": body}
+        env: dict = {"v": SCHEMA_VERSION, "t": cls.__name__, "d": body}
         change = draw(st.sampled_from(["v", "t", "d", "extra", "missing", "not_map", "int_keys"]))
         if change == "v":
             env["v"] = draw(st.one_of(st.just(1.0), st.just(True), st.just("1"), st.none(),
-                                      HOSTILE_SCALARS).filter(lambda v: not (type(v) is int and v == 1)))
+                                      HOSTILE_SCALARS).filter(lambda v: not (type(v) is int and 1 <= v <= SCHEMA_VERSION)))
         elif change == "t":
             env["t"] = draw(st.one_of(st.sampled_from(["", "robotstate", "Nope", "WireError", "__class__",
                                                        "RobotState ", "dict", "Pose2D", "Twist2D"]),
@@ -235,8 +239,8 @@ def hostile(draw: st.DrawFn, key: str, cls: type, rid: str) -> tuple[str, bytes 
         other = draw(st.sampled_from([c for c in samples if c is not cls]))
         return category, encode(samples[other])
     if category == "key_mismatch":  # right type, but it speaks for another robot or alert
-        if cls not in (RobotState, CheckpointVisit, VelocityCommand, Alert):
-            return "bad_field", msgpack.packb({"v": 1, "t": cls.__name__, "d": {**body, "stamp": -1.0}})
+        if cls not in (RobotState, RobotPose, RobotPath, CheckpointVisit, VelocityCommand, Alert):
+            return "bad_field", msgpack.packb({"v": SCHEMA_VERSION, "t": cls.__name__, "d": {**body, "stamp": -1.0}})
         other = "g1_1" if rid == "g1_0" else "g1_0"
         msg = _samples(other)[cls]
         if cls is Alert:
@@ -251,7 +255,7 @@ def hostile(draw: st.DrawFn, key: str, cls: type, rid: str) -> tuple[str, bytes 
     # deep_envelope: nesting just under msgpack's own stack limit, in every slot
     slot = draw(st.sampled_from(["v", "t", "d", "field"]))
     deep = _nest(draw(st.integers(900, 1020)))
-    env = {"v": 1, "t": cls.__name__, "d": body}
+    env = {"v": SCHEMA_VERSION, "t": cls.__name__, "d": body}
     if slot == "field":
         env["d"] = {**body, draw(st.sampled_from(sorted(body))): deep}
     else:
@@ -262,11 +266,11 @@ def hostile(draw: st.DrawFn, key: str, cls: type, rid: str) -> tuple[str, bytes 
 def _oversized(how: str, n: int, frame: RgbdFrame) -> bytes:
     if how == "bytes_field":  # over the 4 MiB a frame's image may hold
         big = {**msgpack.unpackb(encode(frame), raw=False)["d"], "rgb_jpeg": b"\xff" * (4 * 1024 * 1024 + n // 3)}
-        return msgpack.packb({"v": 1, "t": "RgbdFrame", "d": big})
+        return msgpack.packb({"v": SCHEMA_VERSION, "t": "RgbdFrame", "d": big})
     if how == "raw":
         return random.Random(n).randbytes(n)
     if how == "string":
-        return msgpack.packb({"v": 1, "t": "x" * n, "d": {}})
+        return msgpack.packb({"v": SCHEMA_VERSION, "t": "x" * n, "d": {}})
     return b"\x00" * (8 * 1024 * 1024 + 1)  # over the codec's 8 MiB limit
 
 
@@ -296,7 +300,7 @@ def test_deep_nesting_in_any_slot_is_a_wire_error(slot: str, depth: int) -> None
     """Nesting under msgpack's stack limit but over Python's recursion limit used to escape
     decode as RecursionError (from repr() of the bad version or type name)."""
     body = msgpack.unpackb(encode(_samples("g1_0")[RobotState]), raw=False)["d"]
-    env = {"v": 1, "t": "RobotState", "d": body}
+    env = {"v": SCHEMA_VERSION, "t": "RobotState", "d": body}
     if slot == "field":
         env["d"] = {**body, "mode": _nest(depth)}
     else:
@@ -308,7 +312,7 @@ def test_deep_nesting_in_any_slot_is_a_wire_error(slot: str, depth: int) -> None
 
 def test_error_text_of_a_huge_version_or_type_stays_short() -> None:
     for env in ({"v": "v" * 4_000_000, "t": "RobotState", "d": {}},
-                {"v": 1, "t": "t" * 4_000_000, "d": {}}):
+                {"v": SCHEMA_VERSION, "t": "t" * 4_000_000, "d": {}}):
         with pytest.raises(WireError) as err:
             decode(msgpack.packb(env), RobotState)
         assert len(str(err.value)) < 500

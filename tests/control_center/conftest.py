@@ -16,7 +16,7 @@ import pytest
 import zenoh
 
 from shared.keys import Keys
-from shared.messages import GoalTask, PatrolTask, Pose2D, RobotState, Twist2D
+from shared.messages import GoalTask, PatrolTask, Pose2D, RobotPath, RobotState, Twist2D
 from shared.transport import DropCounter, TransportConfig, open_session, put, typed_handler
 from tests.support import procs
 
@@ -122,7 +122,7 @@ def wait_until() -> Callable[..., None]:
 
 
 class TestRobot:
-    """A stand-in robot agent on a real session: liveliness token, RobotState, task echo.
+    """A stand-in robot agent on a real session: liveliness token, RobotState and RobotPath, task echo.
 
     It reports the task id of the latest PatrolTask or GoalTask it received, as a robot agent
     does, so the control center sees its assignment acknowledged. Holding a goal it reports
@@ -171,7 +171,9 @@ class TestRobot:
             twist=Twist2D(), mode="dispatched" if goal else self.mode,
             task_id=goal.task_id if goal else task.task_id if task else "",
             goal_checkpoint=task.checkpoints[0] if task and task.checkpoints and not goal else "",
-            path=self.path, battery=self.battery))
+            battery=self.battery))
+        put(self.session, self.keys.path(self.robot_id), RobotPath(robot_id=self.robot_id, stamp=stamp,
+                                                                   points=self.path))
 
     def leave(self) -> None:
         """Undeclare the liveliness token, as a robot agent that exits does."""

@@ -1,4 +1,4 @@
-"""The fleet registry: presence rules, deterministic draining, visits, bad messages."""
+"""The fleet registry: presence rules, deterministic draining, visits, paths, bad messages."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import time
 from control_center.registry import FleetRegistry
 from shared.codec import encode
 from shared.keys import Keys
-from shared.messages import CheckpointVisit, Pose2D, RobotState, Twist2D
+from shared.messages import CheckpointVisit, Pose2D, RobotPath, RobotState, Twist2D
 from shared.transport import TransportConfig, open_session, put
 from tests.support import procs
 
@@ -53,6 +53,34 @@ def test_sync_mode_keeps_a_quiet_robot_while_its_token_lives():
     reg.on_state(KEYS.state("g1_0"), state("g1_0"))
     reg.update(0.0)
     assert reg.update(1e6).left == () and reg.live == ["g1_0"]
+
+
+def _path(robot_id: str, stamp: float, x: float) -> RobotPath:
+    return RobotPath(robot_id=robot_id, stamp=stamp, points=[(1.0, 2.0), (x, 2.0)])
+
+
+def test_a_robots_newest_path_is_kept_and_one_for_another_robot_dropped():
+    reg = FleetRegistry(KEYS)
+    reg.on_token("g1_0", True)
+    reg.on_state(KEYS.state("g1_0"), state("g1_0"))
+    for i in range(100):  # the loop held up: only the newest waits
+        reg.on_path(KEYS.path("g1_0"), _path("g1_0", 1.0 + i, float(i)))
+    reg.on_path(KEYS.path("g1_0"), _path("g1_1", 200.0, 9.0))  # speaks for another robot
+    reg.update(300.0)
+    assert reg.record("g1_0").path == ((1.0, 2.0), (99.0, 2.0))
+    assert reg.drops.count == 1 and len(reg._newest) == 0
+
+
+def test_sync_mode_takes_a_path_in_at_the_tick_after_its_stamp():
+    reg = FleetRegistry(KEYS, state_timeout=None, lockstep=True)
+    reg.on_token("g1_0", True)
+    reg.on_state(KEYS.state("g1_0"), state("g1_0", 0.0))
+    reg.on_path(KEYS.path("g1_0"), _path("g1_0", 0.0, 3.0))
+    reg.on_path(KEYS.path("g1_0"), _path("g1_0", 0.05, 4.0))
+    reg.update(0.05)
+    assert reg.record("g1_0").path == ((1.0, 2.0), (3.0, 2.0))
+    reg.update(0.1)
+    assert reg.record("g1_0").path == ((1.0, 2.0), (4.0, 2.0))
 
 
 def test_token_flicker_within_one_tick_applies_in_arrival_order():

@@ -33,20 +33,20 @@ from shared.transport import DropCounter, put, typed_handler
 KEYS = Keys()
 FACILITY = load_facility("default")
 PATH = [(float(i % 50), float(i // 50)) for i in range(MAX_PATH_POINTS)]
-"""A full-length planned path: the largest state a robot sends."""
+"""A full-length planned path: the largest RobotPath a robot sends."""
 
 
 def _state(robot: str, stamp: float, visits: int = MAX_RECENT_VISITS) -> RobotState:
     visited = [CheckpointVisit(robot_id=robot, checkpoint_id=f"cp{k}", stamp=stamp - k) for k in range(visits)]
     return RobotState(robot_id=robot, stamp=stamp, pose=Pose2D(x=1.0, y=2.0, yaw=0.0), twist=Twist2D(),
-                      mode="patrol", path=PATH, visited=visited)
+                      mode="patrol", visited=visited)
 
 
 STALLED_STATES = 2000
 """States that arrive while the loop is held up (20 robots at 10 Hz for 10 s)."""
 STALLED_BOUND = 1024 * 1024
-"""Bytes the registry may keep for them: each robot's newest state is about 6 KiB; queuing
-them all kept 12 MiB."""
+"""Bytes the registry may keep for them: each robot's newest state; queuing them all kept 12 MiB
+(when a state carried its path)."""
 
 
 def test_a_stalled_loop_keeps_only_each_robots_newest_state() -> None:

@@ -8,30 +8,40 @@ runs a task from the control center and walks it (or `patrol_wait` s have passed
 the first of its robots; robots may publish any alert) raise `rate` alerts per second in
 all, every robot's share through its own real AlertSender, for `seconds` seconds, then pump
 until every alert is receipted. Meanwhile the resident memory (VmRSS) of every process is
-sampled from /proc each `sample_s` seconds.
+sampled from /proc each `sample_s` seconds, and a meter (a client of the router as the control
+center) counts the robots' state, pose and path messages and their bytes.
 
 What it returns (`run_load`), JSON-ready: the alerts raised, stored (rows in the control
 center's database) and lost; how long the outboxes took to drain after the storm; each
 process's peak RSS (VmHWM) and its growth over the storm (the highest RSS in the storm's
 second half less the highest in its first half); the robot states the probe saw per robot
 and second during the storm, how many robots patrolled (moved under a task) during it and how
-often the control center lost one; and which processes were still alive at the end.
+often the control center lost one; the state traffic during the storm (per message kind: per
+robot and second, bytes per message, largest); the 1-minute load average as the storm starts
+and ends; and which processes were still alive at the end.
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
+import os
 import re
 import sqlite3
 import subprocess
+import threading
 import time
+from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
+import zenoh
+
 from bench.procfs import proc_status
+from shared.keys import Keys
 from tests.deploy.fleet import wait_until
 from tests.deploy.local_site import LocalSite
+from tests.deploy.site import client
 from tests.support.procs import stop
 
 MIB = 1024.0
@@ -71,6 +81,29 @@ def _left(site: LocalSite) -> int:
     return len(re.findall(r"robot \S+ left", site.procs.log("center").read_text(errors="replace")))
 
 
+class _Meter:
+    """Counts the robots' state, pose and path samples (and bytes) while `on` is set."""
+
+    KINDS = ("state", "pose", "path")
+
+    def __init__(self) -> None:
+        self.on = False
+        self._lock = threading.Lock()
+        self._seen: dict[str, list[int]] = defaultdict(list)
+
+    def __call__(self, sample: zenoh.Sample) -> None:
+        if self.on:
+            with self._lock:
+                self._seen[Keys.last_chunk(str(sample.key_expr))].append(len(sample.payload))
+
+    def report(self, robots: int, seconds: float) -> dict[str, dict[str, float]]:
+        with self._lock:
+            seen = {k: list(v) for k, v in self._seen.items()}
+        return {k: {"per_robot_s": round(len(seen.get(k, [])) / robots / seconds, 2) if seconds > 0 else 0.0,
+                    "mean_bytes": round(sum(seen[k]) / len(seen[k])) if seen.get(k) else 0,
+                    "max_bytes": max(seen.get(k) or [0])} for k in self.KINDS}
+
+
 def _growth(samples: list[tuple[float, int]], start: float, end: float) -> float:
     """Highest RSS in [mid, end] less the highest in [start, mid], in MiB."""
     mid = (start + end) / 2
@@ -90,6 +123,7 @@ def run_load(root: Path, robots: int, seconds: float, rate: float, senders: int 
     site = LocalSite(root, ids)
     storm: dict[str, subprocess.Popen] = {}
     samples: dict[str, list[tuple[float, int]]] = {}
+    meter, meter_session = _Meter(), None
     try:
         started = time.monotonic()
         site.start_router()
@@ -105,6 +139,9 @@ def run_load(root: Path, robots: int, seconds: float, rate: float, senders: int 
             wait_until(lambda: all(site.seen.patrolling(r) for r in ids), patrol_wait, "every robot patrolling",
                        site.procs)
         patrolling_at_start = sum(site.seen.patrolling(r) for r in ids)
+        meter_session = client(site.dir, "control_center", site.connect)
+        for kind in _Meter.KINDS:
+            meter_session.declare_subscriber(f"{Keys().prefix}/robot/*/{kind}", meter)
         up_after = time.monotonic() - started
         left_before = _left(site)
 
@@ -116,7 +153,8 @@ def run_load(root: Path, robots: int, seconds: float, rate: float, senders: int 
                      "--state-dir", str(root / "storm"), "--first-seq", str(FIRST_SEQ), "--count", str(per_robot),
                      "--every", str(robots / rate), "--status", str(root / f"{name}.jsonl"))
             storm[name] = site.procs.remove(name)  # each exits once its alerts are receipted
-        storm_start = time.monotonic()
+        storm_start, meter.on = time.monotonic(), True
+        load = {"storm_start": os.getloadavg()[0]}
         raised_all = per_robot * robots
         storm_end = None
         deadline = storm_start + seconds + drain + 60.0
@@ -127,7 +165,7 @@ def run_load(root: Path, robots: int, seconds: float, rate: float, senders: int 
                 if rss is not None:
                     samples.setdefault(name, []).append((now, rss))
             if storm_end is None and sum(_raised(root / f"{n}.jsonl") for n in storm) >= raised_all:
-                storm_end = now
+                storm_end, meter.on = now, False
             dead = {n: rc for n, rc in site.procs.alive().items() if rc is not None}
             assert not dead, f"processes died under load: {dead}"
             time.sleep(sample_s)
@@ -136,6 +174,9 @@ def run_load(root: Path, robots: int, seconds: float, rate: float, senders: int 
         storm_rc = {name: p.poll() for name, p in storm.items()}
         storm_end = storm_end or time.monotonic()
         window = storm_end - storm_start
+        meter.on = False
+        traffic = meter.report(robots, window)
+        load["storm_end"] = os.getloadavg()[0]
         states = {r: len(site.seen.states(r, storm_start)) - len(site.seen.states(r, storm_end)) for r in ids}
         patrolling = sum(site.seen.patrolling(r, storm_start) for r in ids)
         left = _left(site) - left_before
@@ -146,6 +187,8 @@ def run_load(root: Path, robots: int, seconds: float, rate: float, senders: int 
         drops = {name: site.procs.log(name).read_text(errors="replace").count("dropped bad message")
                  for name in site.procs.running}
     finally:
+        if meter_session is not None:
+            meter_session.close()
         for proc in storm.values():
             stop(proc)
         site.close()
@@ -161,6 +204,8 @@ def run_load(root: Path, robots: int, seconds: float, rate: float, senders: int 
                        for name, s in samples.items() if name in peaks},
         "robots_patrolling": {"at_start": patrolling_at_start, "during_storm": patrolling},
         "robots_lost_by_the_center": left,
+        "state_traffic": traffic,
+        "load_average": load,
         "states_per_robot_s": {"min": round(min(states.values()) / window, 2) if window > 0 else None,
                                "max": round(max(states.values()) / window, 2) if window > 0 else None},
         "bad_messages_dropped": drops,

@@ -21,6 +21,11 @@ GROWTH_MIB = 25.0
 """Most a process's RSS may grow from the storm's first half to its second: allocator noise
 and SQLite's page cache, not a leak (one alert's outbox entry or row is about 1 KiB)."""
 
+STATE_BYTES = 2048
+"""Most a RobotState may weigh (with the path inside it, up to 12 KB went out ten times a second)."""
+PATH_REFRESH_RATE = 0.2
+"""RobotPaths per second an unchanged path is sent again (every 5 s)."""
+
 
 def test_five_agents_under_an_alert_storm_lose_nothing(tmp_path: Path) -> None:
     result = run_load(tmp_path, robots=5, seconds=30.0, rate=10.0, senders=2)
@@ -36,3 +41,6 @@ def test_five_agents_under_an_alert_storm_lose_nothing(tmp_path: Path) -> None:
     assert not any(result["bad_messages_dropped"].values()), result["bad_messages_dropped"]
     for name, mem in result["memory_mib"].items():
         assert mem["growth"] <= GROWTH_MIB, (name, mem)
+    traffic = result["state_traffic"]  # the real fleet's: states stay small, the path has its own key
+    assert 0 < traffic["state"]["max_bytes"] < STATE_BYTES and traffic["pose"]["per_robot_s"] > 0, traffic
+    assert traffic["path"]["per_robot_s"] <= traffic["pose"]["per_robot_s"] + PATH_REFRESH_RATE, traffic

@@ -1,15 +1,20 @@
-"""The agent's reasoner flags: --reasoner picks it, the llm one needs a validated endpoint."""
+"""The agent: its reasoner flags, the zones it keeps out of, whom it listens to, its checkpoint visits."""
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import pytest
 
-from robot_agent.agent import Agent, parse_args
+from robot_agent.agent import REVISIT_S, Agent, parse_args
 from shared.facility import load_facility
-from shared.messages import Alert, ClockTick, Odometry, Pose2D, TraceStep, Twist2D
-from shared.transport import TransportConfig, open_session
+from shared.keys import Keys
+from shared.messages import Alert, ClockTick, Odometry, PatrolTask, Pose2D, RobotPose, TraceStep, Twist2D
+from shared.transport import TransportConfig, open_session, put, wait_matched
+from tests.support.procs import endpoint, free_port
+
+KEYS = Keys()
 
 
 def _error(capsys: pytest.CaptureFixture[str], *argv: str) -> str:
@@ -87,5 +92,48 @@ def test_a_zone_another_robot_claimed_for_a_fire_is_left_and_kept_off_the_map(tm
                                             reasoner="planner", observation="resolved", done=True))
             _tick(agent, 30.05, (20.0, 28.5), 601)
             assert not agent.layer.inflated[grid.world_to_cell(20.0, 20.0)]  # its response ended: reopened
+        finally:
+            agent.close()
+
+
+def test_the_agent_hears_the_other_robots_poses_and_not_their_states(tmp_path: Path) -> None:
+    port = free_port()
+    config, _ = parse_args(["--id", "g1_0", "--no-perception", "--state-dir", str(tmp_path)])
+    with open_session(TransportConfig(listen=(endpoint(port),))) as session, \
+            open_session(TransportConfig(connect=(endpoint(port),))) as other:
+        agent = Agent(config, load_facility(config.facility), session)
+        try:
+            pose_pub = other.declare_publisher(KEYS.pose("g1_1"))
+            state_pub = other.declare_publisher(KEYS.state("g1_1"))
+            assert wait_matched([pose_pub], timeout=30)
+            # 20 robots' states at 10 Hz each were every agent's to decode; none reaches it now.
+            assert not state_pub.matching_status.matching
+            put(other, KEYS.pose("g1_1"), RobotPose(robot_id="g1_1", stamp=5.0, pose=Pose2D(x=7.0, y=8.0)))
+            put(other, KEYS.pose("g1_1"), RobotPose(robot_id="g1_2", stamp=5.0, pose=Pose2D(x=1.0, y=1.0)))  # wrong key
+            deadline = time.monotonic() + 30
+            while not agent._inbox.fleet(10.0, "g1_0") and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert agent._inbox.fleet(10.0, "g1_0") == {"g1_1": (7.0, 8.0)}
+        finally:
+            agent.close()
+
+
+def test_a_loop_of_one_checkpoint_is_visited_again_only_after_revisit_s(tmp_path: Path) -> None:
+    facility = load_facility("default")
+    config, _ = parse_args(["--id", "g1_0", "--no-perception", "--state-dir", str(tmp_path), "--sync"])
+    with open_session(TransportConfig()) as session:
+        agent = Agent(config, facility, session)
+        try:
+            # A checkpoint with no valve to look at: reaching it is the whole visit.
+            cp = next(c for c in facility.checkpoints if not agent.patrol.looks(c, 0.0))
+            agent._inbox.put_task(PatrolTask(robot_id="g1_0", task_id="patrol-1", checkpoints=[cp.id], stamp=0.0))
+            for n in range(1, 201):  # 10 s standing on it
+                _tick(agent, n * 0.05, cp.position, n)
+            assert [v.checkpoint_id for v in agent.visits] == [cp.id]  # once, not at every tick
+            first = agent.visits[0].stamp
+            n0 = round((first + REVISIT_S) / 0.05) + 1
+            for n in range(n0, n0 + 20):
+                _tick(agent, n * 0.05, cp.position, n)
+            assert [v.stamp >= first + REVISIT_S for v in agent.visits] == [False, True]
         finally:
             agent.close()

@@ -164,11 +164,11 @@ def test_oversized_payload_is_rejected_before_parsing() -> None:
 
 
 def test_oversized_fields_are_rejected() -> None:
-    state = messages.RobotState(robot_id="g1_0", stamp=0.0, pose=messages.Pose2D(), twist=messages.Twist2D())
-    raw = msgpack.unpackb(encode(state), raw=False)
-    raw["d"]["path"] = [[0.0, 0.0]] * (messages.MAX_PATH_POINTS + 1)
-    with pytest.raises(WireError, match="path: length"):
-        decode(msgpack.packb(raw), messages.RobotState)
+    path = messages.RobotPath(robot_id="g1_0", stamp=0.0)
+    raw = msgpack.unpackb(encode(path), raw=False)
+    raw["d"]["points"] = [[0.0, 0.0]] * (messages.MAX_PATH_POINTS + 1)
+    with pytest.raises(WireError, match="points: length"):
+        decode(msgpack.packb(raw), messages.RobotPath)
 
 
 def test_version_type_and_expected_class_are_checked() -> None:

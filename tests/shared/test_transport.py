@@ -13,7 +13,7 @@ from shared.messages import Odometry, Twist2D, VelocityCommand
 from shared.transport import (
     DropCounter, TransportConfig, declare_sensor_publisher, open_session, put, typed_handler, wait_matched,
 )
-from tests.support.procs import process, router
+from tests.support.procs import endpoint, free_port, process, router
 
 
 def test_processes_exchange_messages_through_the_router() -> None:
@@ -92,3 +92,40 @@ def test_a_congested_sync_link_loses_nothing() -> None:
     frames, events = _congest(lossless=True)
     assert events == [float(i) for i in range(0, 400, 4)]
     assert len(frames) == 400
+
+
+_SENDER = """
+import sys, time
+from shared.transport import TransportConfig, open_session
+with open_session(TransportConfig(connect=(sys.argv[1],), shared_memory=sys.argv[2] == "on")) as s:
+    pub = s.declare_publisher("safeguard/default/robot/g1_0/state")
+    while True:  # 10 KB payloads, over zenoh's 3 KiB threshold for shared memory
+        pub.put(bytes(10_000))
+        time.sleep(0.01)
+"""
+
+
+def _locked_kib() -> int:
+    """This process's locked memory (VmLck): where zenoh keeps the shared-memory pools it maps."""
+    with open("/proc/self/status", encoding="ascii") as f:
+        return next(int(line.split()[1]) for line in f if line.startswith("VmLck:"))
+
+
+def _locked_growth_receiving(shared_memory: bool) -> int:
+    """KiB of locked memory this process gains receiving 50 large payloads from another process."""
+    port = free_port()
+    got: queue.Queue[int] = queue.Queue()
+    before = _locked_kib()
+    with open_session(TransportConfig(listen=(endpoint(port),), shared_memory=shared_memory)) as session, \
+            session.declare_subscriber("safeguard/default/robot/*/state", lambda s: got.put(len(s.payload))), \
+            process("-c", _SENDER, endpoint(port), "on" if shared_memory else "off"):
+        sizes = [got.get(timeout=60) for _ in range(50)]
+        grown = _locked_kib() - before
+    assert sizes == [10_000] * 50
+    return grown
+
+
+def test_large_payloads_from_another_process_leave_no_shared_memory_pool_behind() -> None:
+    # zenoh's default would map (and lock) the sender's whole 16 MiB pool here for good.
+    assert _locked_growth_receiving(shared_memory=True) >= 8 * 1024  # the measure sees it when it happens
+    assert _locked_growth_receiving(shared_memory=False) < 1024
