@@ -3,7 +3,8 @@
   fire      one fire at a powered machine early in the run (a few seconds in), two workers
   thermal   the paper's stuck thermal-oil valve (15 % against 65 %) 2.5 to 3.5 minutes in, after
             the robots' first round (their first looks at the pipes are the baselines), two workers
-  intruder  an intruder walks into a restricted zone, two workers
+  intruder  an intruder walks into a restricted zone and about inside it (until it leaves, 4 min
+            on), two workers
   mixed     all three, staggered over the first two minutes
   patrol    (default) three workers, and now and then (every ~5 min on average) a fire, a
             stuck valve or an intruder
@@ -91,6 +92,8 @@ class PersonEvent:
     spec: PersonSpec
     waypoints: tuple[tuple[float, float], ...]
     leave_at: float = math.inf
+    loop_from: int = 0
+    """Waypoints before this index are walked once, on the way in; the rest in a loop."""
 
 
 @dataclass(frozen=True)
@@ -151,7 +154,7 @@ def _intruder(facility: Facility, grid: FloorGrid, rng: np.random.Generator, n: 
     if len(wps) < 2:
         return None
     spec = PersonSpec(f"intruder_{n}", "unknown", None, intruder_appearance(rng), authorized=False)
-    return PersonEvent(at, spec, tuple(wps), leave_at=at + stay)
+    return PersonEvent(at, spec, tuple(wps), leave_at=at + stay, loop_from=1 if start is not None else 0)
 
 
 def _fire(facility: Facility, rng: np.random.Generator, n: int, at: float) -> FireEvent:

@@ -207,12 +207,15 @@ class Hazards:
         return self.pipes.reset_valve(valve_id, self.t)
 
     def add_person(self, spec: PersonSpec, waypoints: list[tuple[float, float]] | tuple,
-                   at: float | None = None, leave_at: float = math.inf) -> Person:
+                   at: float | None = None, leave_at: float = math.inf, loop_from: int = 0) -> Person:
+        """A person walking the waypoints from `loop_from` on in a loop, after walking once
+        through the ones before it."""
         if self._grid is None:
             self._grid = FloorGrid(self.facility)
-        path = self._grid.loop(list(waypoints))
+        path = self._grid.loop(list(waypoints[loop_from:]))
+        entry = self._grid.entry(list(waypoints[:loop_from]), tuple(path[0]))
         seed = sum(map(ord, spec.person_id))
-        person = Person(spec, path, appear_at=self.t if at is None else at, leave_at=leave_at,
+        person = Person(spec, path, entry, appear_at=self.t if at is None else at, leave_at=leave_at,
                         speed=1.0 + 0.1 * (seed % 5), phase0=(seed % 7) * 0.9)
         self.people[spec.person_id] = person
         person.update(self.t)
@@ -246,7 +249,7 @@ class Hazards:
             elif kind == "valve":
                 self.stick_valve(ev.valve_id, ev.stuck_at, at=ev.at)
             else:
-                self.add_person(ev.spec, ev.waypoints, at=ev.at, leave_at=ev.leave_at)
+                self.add_person(ev.spec, ev.waypoints, at=ev.at, leave_at=ev.leave_at, loop_from=ev.loop_from)
         for f in self.fires.values():
             f.step(t)
         # Fire slots: a burning fire keeps its slot; one that went out gives it back.

@@ -1,6 +1,8 @@
 """People on the plant floor: workers from the personnel roster and intruders.
 
-A person walks a loop of waypoints on free floor at walking speed. Paths come from A* on a
+A person walks a loop of waypoints on free floor at walking speed, after walking once along
+an entry path to the loop's start when there is one (an intruder walking in to a zone and then
+about inside it). Paths come from A* on a
 0.2 m occupancy grid of the facility's obstacle footprints grown by the person's radius
 (8-connected, no corner cutting), shortened by line-of-sight, so a person never enters an
 obstacle. Body surface temperatures: skin 34 degC, clothing 30 degC (what a thermal camera
@@ -10,6 +12,7 @@ sees of a clothed person), a helmet 27 degC.
 from __future__ import annotations
 
 import heapq
+import itertools
 import math
 from dataclasses import dataclass, field
 
@@ -55,6 +58,8 @@ class Person:
     spec: PersonSpec
     path: npt.NDArray[np.float64]
     """(K, 2) closed loop of floor points the person walks, in order."""
+    entry: npt.NDArray[np.float64] | None = None
+    """(J, 2) open path walked once before the loop, ending at the loop's start; None: none."""
     appear_at: float = 0.0
     leave_at: float = math.inf
     speed: float = WALK_SPEED
@@ -68,28 +73,37 @@ class Person:
 
     def __post_init__(self) -> None:
         closed = np.vstack([self.path, self.path[:1]])
-        self._cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(closed, axis=0), axis=1))])
+        self._cum = _arc_lengths(closed)
         self._closed = closed
+        self._entry_cum = _arc_lengths(self.entry) if self.entry is not None else np.zeros(1)
         self.update(self.appear_at)
         self.active = False
 
     def update(self, t: float) -> None:
         """Place the person at time t (walking the loop from its start at appear_at)."""
         self.active = self.appear_at <= t < self.leave_at
-        total = self._cum[-1]
-        if total <= 1e-9:
+        walked = max(t - self.appear_at, 0.0) * self.speed
+        entry_len, total = self._entry_cum[-1], self._cum[-1]
+        if self.entry is not None and walked < entry_len:
+            points, cum, s = self.entry, self._entry_cum, walked
+        elif total <= 1e-9:
             self.x, self.y = self.path[0]
             self.gait_phase = 0.0
             return
-        s = (max(t - self.appear_at, 0.0) * self.speed) % total
-        k = int(np.searchsorted(self._cum, s, side="right") - 1)
-        k = min(k, len(self._closed) - 2)
-        a, b = self._closed[k], self._closed[k + 1]
-        u = (s - self._cum[k]) / max(self._cum[k + 1] - self._cum[k], 1e-9)
+        else:
+            points, cum, s = self._closed, self._cum, (walked - entry_len) % total
+        k = min(int(np.searchsorted(cum, s, side="right") - 1), len(points) - 2)
+        a, b = points[k], points[k + 1]
+        u = (s - cum[k]) / max(cum[k + 1] - cum[k], 1e-9)
         self.x, self.y = (a + u * (b - a)).tolist()
         self.yaw = math.atan2(b[1] - a[1], b[0] - a[0])
         stride = 1.4  # metres per gait cycle
         self.gait_phase = 2 * math.pi * (max(t - self.appear_at, 0.0) * self.speed / stride) + self.phase0
+
+
+def _arc_lengths(points: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """Cumulative length along a polyline, from 0."""
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
 
 
 class StandingPerson(Person):
@@ -199,22 +213,35 @@ class FloorGrid:
 
     def loop(self, waypoints: list[tuple[float, float]]) -> npt.NDArray[np.float64]:
         """A closed walking loop through free versions of the waypoints."""
-        free_wps = []
-        for w in waypoints:
-            p = w if self.is_free(*w) else self.nearest_free(*w)
-            if p is not None:
-                free_wps.append(p)
-        if not free_wps:
-            raise ValueError(f"no free floor near any of {waypoints}")
+        free_wps = self._free(waypoints)
         if len(free_wps) == 1:
             return np.asarray(free_wps, dtype=float)
-        pts: list[tuple[float, float]] = []
-        for a, b in zip(free_wps, free_wps[1:] + free_wps[:1]):
-            seg = self.path(a, b)
-            if seg is None:
-                continue
-            pts += seg[:-1]
+        pts = self._chain(free_wps + free_wps[:1])
         return np.asarray(pts or free_wps[:1], dtype=float)
+
+    def entry(self, waypoints: list[tuple[float, float]], loop_start: tuple[float, float]
+              ) -> npt.NDArray[np.float64] | None:
+        """An open walking path through free versions of the waypoints to `loop_start` (a
+        loop's first point); None without waypoints or a way."""
+        if not waypoints:
+            return None
+        pts = self._chain(self._free(waypoints) + [loop_start])
+        return np.asarray([*pts, loop_start], dtype=float) if pts else None
+
+    def _free(self, waypoints: list[tuple[float, float]]) -> list[tuple[float, float]]:
+        free_wps = [p for p in (w if self.is_free(*w) else self.nearest_free(*w) for w in waypoints) if p is not None]
+        if not free_wps:
+            raise ValueError(f"no free floor near any of {waypoints}")
+        return free_wps
+
+    def _chain(self, points: list[tuple[float, float]]) -> list[tuple[float, float]]:
+        """Free paths from each point to the next, joined (each leg's last point left off)."""
+        pts: list[tuple[float, float]] = []
+        for a, b in itertools.pairwise(points):
+            seg = self.path(a, b)
+            if seg is not None:
+                pts += seg[:-1]
+        return pts
 
     def random_free_point(self, rng: np.random.Generator, polygon: npt.ArrayLike | None = None,
                           tries: int = 200) -> tuple[float, float] | None:

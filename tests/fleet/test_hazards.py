@@ -187,3 +187,26 @@ def test_thermal_encoding_rejects_nan() -> None:
     with pytest.raises(ValueError, match="non-finite"):
         encode_centikelvin(img)
     assert np.frombuffer(encode_centikelvin(np.array([[900.0]])), "<u2")[0] == 65535  # saturates
+
+
+def test_an_intruder_walks_in_once_and_stays_in_the_restricted_zone_until_it_leaves() -> None:
+    # Seed 2 walked its intruder in and straight out again (a loop through its start): it was in
+    # the electrical room for 9 of the trial's 120 s, where no robot saw it.
+    facility = load_facility()
+    scenario = make_scenario("intruder", facility, 2)
+    event = next(p for p in scenario.people if not p.spec.authorized)
+    world = build_world(facility, ["g1_0"])
+    data = mujoco.MjData(world.model)
+    hz = Hazards(world, scenario)
+    zones, entered = [], None
+    for t in np.arange(0.0, event.leave_at + 5.0, 0.5):
+        hz.update(data, float(t))
+        person = hz.people.get(event.spec.person_id)
+        zone = facility.zone_at(person.x, person.y) if person is not None and person.active else None
+        zones.append(zone.id if zone else None)
+        if entered is None and zone is not None and zone.access is not None:
+            entered = len(zones) - 1
+    assert entered is not None and zones[0] != zones[entered] == "electrical_room"
+    inside = zones[entered:-int(5.0 / 0.5) - 1]
+    assert len(inside) * 0.5 > 150.0 and set(inside) == {"electrical_room"}
+    assert zones[-1] is None  # gone once it left
