@@ -41,16 +41,16 @@ from robot_agent.decision.context import XY, Incident
 from robot_agent.decision.reasoners.base import WAIT, Call, Decision, Finish, Step, Wait
 from robot_agent.decision.reasoners.history import History
 from robot_agent.decision.reasoners.moves import LOCOMOTION, fmt, standoff
-from robot_agent.decision.reasoners.planner_smoke import SOURCE_RADIUS_M, seek_source
+from robot_agent.decision.reasoners.planner_smoke import MOVED_M, SOURCE_RADIUS_M, seek_source
 
 SITE_RADIUS_M = 5.0
-MOVED_M = 3.0
-"""A hazard placed this far from where it was alerted is alerted again where it is."""
 ISOLATE_RADIUS_M = 3.0
 """Circuits of equipment this near the fire are cut; farther ones keep the plant running."""
 RECHECK_S = 10.0
 OUT_LOOKS = 2
 """Looks in a row, RECHECK_S apart, that find no fire at its place before it counts as out."""
+AT_PLACE_M = 0.1
+"""A look at a point this near the fire's place is a look at it (a searched machine's centre is not)."""
 STILL_GROWING_S = 20.0
 """A stage-2 fire still growing this long after its power was cut is treated as stage 3."""
 LINGER_S = 30.0
@@ -88,7 +88,7 @@ def is_out(h: History, smoke_counts: bool, here: XY) -> bool:
     """The last OUT_LOOKS looks at the fire's place (not at other places, a source searched for)
     saw it and nothing burning there."""
     looks = [s for s in h.calls(LOOK) if s.ok and "point" in s.data
-             and math.dist((float(s.arguments["x"]), float(s.arguments["y"])), here) <= MOVED_M][-OUT_LOOKS:]
+             and math.dist((float(s.arguments["x"]), float(s.arguments["y"])), here) <= AT_PLACE_M][-OUT_LOOKS:]
     return len(looks) == OUT_LOOKS and all(
         s.data["point"]["in_view"] and not s.data["point"]["fire_there"]
         and not (smoke_counts and s.data["point"]["smoke_there"]) for s in looks)

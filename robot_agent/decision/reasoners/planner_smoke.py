@@ -7,8 +7,10 @@ fire's smoke on cnc_08, 6.8 m off). The flame then burns near the line of sight 
 fix, at a piece of equipment (what burns in a plant). So, as a robot that smells smoke
 would, the planner walks to each candidate source in turn, to within SEEK_NEAR_M (inside
 the depth camera's range), faces it and looks; a flame seen there is taken for the source by
-the fire protocol (`planner_fire`), placed and alerted where it burns. The search ends with
-the flame, with the candidates, or SEEK_S after the smoke was alerted.
+the fire protocol (`planner_fire`), placed and alerted where it burns. Smoke seen right over a
+candidate, MOVED_M or more from the fix, places the plume there instead: that is its source,
+its flame hidden from the camera (above its view: a flame on a 2.2 m machine seen from 5 m).
+The search ends with either, with the candidates, or SEEK_S after the smoke was alerted.
 
 Candidates are the equipment within SOURCE_RADIUS_M of the fix and PLUME_WIDTH_M of the
 sight line through it. When the fix lies on an equipment's top (depth read its surface), the
@@ -19,7 +21,7 @@ the fix.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -30,6 +32,8 @@ from robot_agent.decision.reasoners.moves import LOCOMOTION, fmt, follow, go_to,
 
 SOURCE_RADIUS_M = 10.0
 """A flame this near an alerted smoke may be its source; the search looks this far from it."""
+MOVED_M = 3.0
+"""A hazard placed this far from where it was alerted is alerted again where it is."""
 SEEK_S = 60.0
 """The search ends this long after the smoke was alerted: the fire protocol cannot wait longer."""
 SEEK_NEAR_M = 5.0
@@ -90,9 +94,10 @@ def seek_source(h: History, inc: Incident, now: float) -> Decision | None:
     The caller decides whether a search is wanted (a smoke response, no flame seen yet).
     """
     looks = [s for s in h.calls(LOOK) if s.ok]
-    if now - inc.opened_at >= SEEK_S or not looks:
+    fixes = [s for s in h.calls(DEPTH) if s.ok]
+    if now - inc.opened_at >= SEEK_S or not looks or len(fixes) > 1:  # placed again, close up: found
         return None
-    fix = next((s for s in reversed(h.calls(DEPTH)) if s.ok), None)
+    fix = fixes[-1] if fixes else None
     # Where the smoke was placed, and seen from: its depth fix, else where it was alerted.
     where, seen_from = (fix.data["position"], fix.data["robot"]) if fix else (inc.position, looks[0].data["robot"])
     query = h.last(MAP, radius_m=SOURCE_RADIUS_M, standoff_m=0.0)
@@ -104,9 +109,22 @@ def seek_source(h: History, inc: Incident, now: float) -> Decision | None:
         return None
     robot = (float(looks[-1].data["robot"][0]), float(looks[-1].data["robot"][1]))
     for c in candidates(query.data, tuple(where), tuple(seen_from[:2])):
-        if not h.tried(LOOK, x=c.xy[0], y=c.xy[1]):
+        seen = h.data(LOOK, x=c.xy[0], y=c.xy[1])
+        if seen is None and not h.tried(LOOK, x=c.xy[0], y=c.xy[1]):
             return _visit(h, c, robot, now)
+        plume = _plume_at(seen or {}, c, where)
+        if plume is not None:
+            return Call(f"Smoke right at {c.id}, {math.dist(plume['position'], where[:2]):.0f} m from where I placed it: "
+                        "its flame is hidden from me, but this is its source. Place the smoke here.", DEPTH,
+                        {"track_id": plume["track_id"]})
     return None
+
+
+def _plume_at(look: Mapping[str, Any], c: Candidate, fix: Sequence[float]) -> Mapping[str, Any] | None:
+    """A smoke track the look at a candidate saw over it (within PLUME_WIDTH_M), MOVED_M or more from the fix."""
+    near = [t for t in look.get("smoke_tracks", []) if math.dist(t["position"], c.xy) <= PLUME_WIDTH_M
+            and math.dist(t["position"], fix[:2]) >= MOVED_M]
+    return min(near, key=lambda t: math.dist(t["position"], c.xy), default=None)
 
 
 def _visit(h: History, c: Candidate, robot: XY, now: float) -> Decision:

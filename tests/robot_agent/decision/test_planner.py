@@ -382,6 +382,24 @@ def test_smoke_placed_on_a_machine_in_front_of_its_fire_is_traced_up_the_plume_t
     assert r.outcome == "resolved" and plant.fire.out
 
 
+def test_smoke_found_right_at_a_searched_machine_is_its_source_though_its_flame_stays_hidden(facility) -> None:
+    # The seed-2 fire trial again, as it went: from 5 m the camera saw cnc_07's smoke but not
+    # its flame (above the view); the response took cnc_08's place for the fire's, found no
+    # smoke there and called the fire out while it burned.
+    from tests.robot_agent.decision.fakes import FakeFire, FakePlant
+    source, plume = (20.0, 17.0), (26.8, 17.3)
+    plant = FakePlant(facility, (31.5, 18.8, math.radians(-162.0)), now=30.0).with_fire(
+        FakeFire(source, "production_floor", "circuit_cnc_b", s=0.02, kind="smoke", plume=plume, plume_z=2.2))
+    plant.advance(1.0)
+    inc = Incident("g1_1-1", "smoke", (*plume, 2.2), plant.percepts.now, 0.02, 0, "smoke", "smoke-1")
+    r = run_response(plant, inc, PLANNER, 300)
+    placed = [s for s in r.steps if s.tool == "perception_depth_localize" and s.ok]
+    assert [s.arguments["track_id"] for s in placed] == ["smoke-1", "fire-1"]  # the plume, then the smoke at cnc_07
+    assert plant.fire.suppressed and plant.fire.out and r.outcome == "resolved"
+    looks = [s for s in r.steps if s.tool == "perception_fire_smoke" and s.stamp > placed[1].stamp]
+    assert all((s.arguments["x"], s.arguments["y"]) == source for s in looks)  # watched where it burns
+
+
 def test_the_search_for_a_smoke_source_ends_after_its_budget(facility) -> None:
     from robot_agent.decision.reasoners.planner_smoke import SEEK_S
     plant, inc = _smoke_scene(facility, (27.0, 12.5), "production_floor", "circuit_conveyor", (27.0, 17.5, -math.pi / 2))
