@@ -49,6 +49,8 @@ MB = 1_000_000
 CENTER_TARGET_BYTES = 500 * MB
 AGENT_TARGET_BYTES = 1500 * MB
 PATH_POINTS = 300
+PATH_EVERY = 5
+"""States per RobotPath (2 Hz), as an agent sends it."""
 STATE_RATE_HZ = 10.0
 WALK_SPEED = 0.6
 """m/s along the loop, about the G1's patrol pace."""
@@ -231,7 +233,7 @@ class FakeRobot:
 
     def state(self, now: float) -> tuple[Any, Any | None]:
         """The RobotState at wall time `now`, and a CheckpointVisit if one was just passed."""
-        from shared.messages import CheckpointVisit, Pose2D, RobotState, Twist2D
+        from shared.messages import MAX_RECENT_VISITS, CheckpointVisit, Pose2D, RobotState, Twist2D
 
         n = len(self.points)
         i0 = int(self.s / 0.1)
@@ -241,7 +243,7 @@ class FakeRobot:
         for idx, cp in self.cp_at:
             if i0 < idx <= i1 or i0 < idx + n <= i1:
                 visit = CheckpointVisit(robot_id=self.robot_id, checkpoint_id=cp, stamp=now)
-                self.visits = (self.visits + [visit])[-32:]
+                self.visits = (self.visits + [visit])[-MAX_RECENT_VISITS:]
         here = i1 % n
         x, y = self.points[here]
         nx, ny = self.points[(here + 1) % n]
@@ -250,9 +252,16 @@ class FakeRobot:
             robot_id=self.robot_id, stamp=now,
             pose=Pose2D(x=x, y=y, yaw=math.atan2(ny - y, nx - x)),
             twist=Twist2D(vx=WALK_SPEED, wz=0.0), mode=self.mode, task_id=self.task_id,
-            goal_checkpoint=goal, path=[self.points[(here + k) % n] for k in range(PATH_POINTS)],
-            visited=list(self.visits), battery=max(0.2, 1.0 - 1e-4 * self.s))
+            goal_checkpoint=goal, visited=list(self.visits), battery=max(0.2, 1.0 - 1e-4 * self.s))
         return state, visit
+
+    def path(self, now: float) -> Any:
+        """The next PATH_POINTS points of its loop: more than an agent's path corners, at their 2 Hz."""
+        from shared.messages import RobotPath
+
+        here, n = int(self.s / 0.1) % len(self.points), len(self.points)
+        return RobotPath(robot_id=self.robot_id, stamp=now,
+                         points=[self.points[(here + k) % n] for k in range(PATH_POINTS)])
 
 
 def free_port() -> int:
@@ -340,6 +349,8 @@ def run_center(label: str, robots: int, seconds: float, webmap: bool) -> CenterR
                         session.put(keys.state(rid), data)
                         if visit is not None:
                             put(session, keys.checkpoint(rid), visit)
+                        if published // len(fakes) % PATH_EVERY == 0:
+                            put(session, keys.path(rid), fake.path(now))
                         published += 1
                 if not timeline or elapsed - timeline[-1][0] >= 5.0:
                     timeline.append((round(elapsed, 1), proc_status(proc.pid).get("VmRSS", 0) / 1024))

@@ -9,7 +9,7 @@ every process's peak RSS (VmHWM) and its RSS growth over the storm (highest RSS 
 storm's second half less the highest in its first half, sampled from /proc every second),
 the robot states per robot and second, the state traffic (RobotState, RobotPose, RobotPath:
 messages per robot and second, mean and largest bytes), the load average before and after,
-and whether every process was alive at the end.
+each process's CPU seconds per second over the storm, and whether every process was alive at the end.
 
     python bench/bench_load.py [--robots 20] [--seconds 300] [--rate 20] [--senders 4]
                                [--agent-control-rate HZ] [--json PATH]
@@ -34,7 +34,7 @@ from tests.deploy.load import run_load
 
 
 def report(res: dict[str, Any]) -> str:
-    """The result as docs/BENCHMARKS.md shows it: four lines and a table."""
+    """The result as docs/BENCHMARKS.md shows it: six lines and a table."""
     a, st = res["alerts"], res["states_per_robot_s"]
     run = (f"{res['robots']} agents, {res['seconds']:.0f} s storm at {res['rate']:g} alerts/s (achieved "
            f"{a['achieved_rate']}), {res['senders']} sender processes; fleet up after {res['up_after_s']} s")
@@ -51,7 +51,12 @@ def report(res: dict[str, Any]) -> str:
     during = res["load_average"]
     load = (f"load average (1 min) {res['load_before']:.1f} before the fleet, {during['storm_start']:.1f} as the storm "
             f"started, {during['storm_end']:.1f} as it ended, {res['load_after']:.1f} after")
-    return "\n".join([run, alerts, fleet, traffic, load, "", *table])
+    cpu = res["cpu_per_s"]
+    agents = sorted(v for k, v in cpu.items() if k.startswith("g1_"))
+    share = ("CPU seconds per second over the storm: " + ", ".join(f"{k} {v}" for k, v in cpu.items()
+                                                                  if not k.startswith("g1_"))
+             + (f", agents {agents[0]} to {agents[-1]} ({sum(agents):.2f} together)" if agents else ""))
+    return "\n".join([run, alerts, fleet, traffic, load, share, "", *table])
 
 
 def main(argv: list[str] | None = None) -> None:

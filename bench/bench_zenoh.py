@@ -55,10 +55,12 @@ import zenoh  # noqa: E402
 from bench.procfs import proc_status  # noqa: E402
 from shared.codec import decode, encode  # noqa: E402
 from shared.messages import (  # noqa: E402
+    MAX_RECENT_VISITS,
     CameraIntrinsics,
     CheckpointVisit,
     Pose2D,
     RgbdFrame,
+    RobotPath,
     RobotState,
     Twist2D,
 )
@@ -80,22 +82,20 @@ TOPOLOGY_CASES = {
 
 
 def robot_state(target_bytes: int = 1024) -> RobotState:
-    """A RobotState whose encoding is just under `target_bytes`: a patrol state with a path."""
-    def make(points: int) -> RobotState:
-        # A smooth path ahead of the robot, as the planner emits it (10 cm steps).
-        path = [(12.0 + 0.1 * i + 0.001 * i * i, 7.5 + 0.05 * i - 0.0007 * i * i)
-                for i in range(points)]
-        visits = [CheckpointVisit(robot_id="g1_3", checkpoint_id=f"cp_{k:02d}", stamp=1.7e9 + 30.0 * k)
-                  for k in range(3)]
+    """A patrol RobotState whose encoding is just under `target_bytes`, or the largest one
+    (MAX_RECENT_VISITS visits) if that is smaller: since schema 2 the path travels apart."""
+    def make(visits: int) -> RobotState:
+        visited = [CheckpointVisit(robot_id="g1_3", checkpoint_id=f"cp_{k:02d}", stamp=1.7e9 + 30.0 * k)
+                   for k in range(visits)]
         return RobotState(robot_id="g1_3", stamp=1.7e9, pose=Pose2D(x=12.0, y=7.5, yaw=0.41),
                           twist=Twist2D(vx=0.6, wz=0.12), mode="patrol",
                           task_id="patrol-3f2a-1-g1_3", goal_checkpoint="cp_04",
-                          path=path, visited=visits, battery=0.83)
+                          visited=visited, battery=0.83)
 
-    points = 1
-    while len(encode(make(points + 1))) <= target_bytes:
-        points += 1
-    return make(points)
+    visits = 0
+    while visits < MAX_RECENT_VISITS and len(encode(make(visits + 1))) <= target_bytes:
+        visits += 1
+    return make(visits)
 
 
 def synthetic_scene(seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -488,14 +488,14 @@ def main(argv: list[str] | None = None) -> int:
         "plain_frame": rgb.tobytes(),
     }
     load_before = os.getloadavg()[0]
-    # The 300-point state is what an agent sends on patrol: in-process codec cost only.
-    state_300 = dataclasses.replace(state, path=[(12.0 + 0.1 * i, 7.5) for i in range(300)])
+    # A 300-point path, more than an agent's path corners: in-process codec cost only.
+    path_300 = RobotPath(robot_id="g1_3", stamp=1.7e9, points=[(12.0 + 0.1 * i, 7.5) for i in range(300)])
     codec = {"fleet_state": codec_cost(state, 200), "fleet_rgbd": codec_cost(frame, 50),
-             "fleet_state_300": codec_cost(state_300, 50)}
+             "fleet_path_300": codec_cost(path_300, 50)}
     sizes = {"fleet_state": len(encode(state)), "fleet_rgbd": len(encode(frame)),
-             "fleet_state_300": len(encode(state_300))}
+             "fleet_path_300": len(encode(path_300))}
     names = {"fleet_state": "RobotState (RTT case)", "fleet_rgbd": "RgbdFrame (RTT case)",
-             "fleet_state_300": "RobotState, 300-point path"}
+             "fleet_path_300": "RobotPath, 300 points"}
     results: list[CaseResult] = []
     for topology in topologies:
         results += run_topology(topology, payloads, a.pings, a.warmup)

@@ -18,7 +18,7 @@ second half less the highest in its first half); the robot states the probe saw 
 and second during the storm, how many robots patrolled (moved under a task) during it and how
 often the control center lost one; the state traffic during the storm (per message kind: per
 robot and second, bytes per message, largest); the 1-minute load average as the storm starts
-and ends; and which processes were still alive at the end.
+and ends; each process's CPU seconds per second over the storm; and which processes were still alive at the end.
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ from typing import Any
 
 import zenoh
 
-from bench.procfs import proc_status
+from bench.procfs import cpu_seconds, proc_status
 from shared.keys import Keys
 from tests.deploy.fleet import wait_until
 from tests.deploy.local_site import LocalSite
@@ -155,6 +155,7 @@ def run_load(root: Path, robots: int, seconds: float, rate: float, senders: int 
             storm[name] = site.procs.remove(name)  # each exits once its alerts are receipted
         storm_start, meter.on = time.monotonic(), True
         load = {"storm_start": os.getloadavg()[0]}
+        cpu_start = {name: cpu_seconds(p.pid) for name, p in site.procs.running.items()}
         raised_all = per_robot * robots
         storm_end = None
         deadline = storm_start + seconds + drain + 60.0
@@ -177,6 +178,8 @@ def run_load(root: Path, robots: int, seconds: float, rate: float, senders: int 
         meter.on = False
         traffic = meter.report(robots, window)
         load["storm_end"] = os.getloadavg()[0]
+        cpu = {name: round((cpu_seconds(p.pid) - cpu_start[name]) / window, 3) if window > 0 else None
+               for name, p in site.procs.running.items() if name in cpu_start}
         states = {r: len(site.seen.states(r, storm_start)) - len(site.seen.states(r, storm_end)) for r in ids}
         patrolling = sum(site.seen.patrolling(r, storm_start) for r in ids)
         left = _left(site) - left_before
@@ -206,6 +209,7 @@ def run_load(root: Path, robots: int, seconds: float, rate: float, senders: int 
         "robots_lost_by_the_center": left,
         "state_traffic": traffic,
         "load_average": load,
+        "cpu_per_s": cpu,
         "states_per_robot_s": {"min": round(min(states.values()) / window, 2) if window > 0 else None,
                                "max": round(max(states.values()) / window, 2) if window > 0 else None},
         "bad_messages_dropped": drops,

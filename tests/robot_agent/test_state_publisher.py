@@ -9,7 +9,13 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from robot_agent.state_publisher import PATH_EVERY, PATH_REFRESH, POSE_EVERY, StatePublisher, path_corners
+from robot_agent.state_publisher import (
+    PATH_EVERY,
+    PATH_REFRESH,
+    POSE_EVERY,
+    StatePublisher,
+    path_corners,
+)
 from shared.codec import decode
 from shared.keys import Keys
 from shared.messages import Pose2D, RobotPath, RobotState, Twist2D

@@ -9,7 +9,14 @@ from __future__ import annotations
 
 from shared.codec import encode
 from shared.messages import (
-    MAX_PATH_POINTS, MAX_RECENT_VISITS, CheckpointVisit, Pose2D, RobotPath, RobotPose, RobotState, Twist2D,
+    MAX_PATH_POINTS,
+    MAX_RECENT_VISITS,
+    CheckpointVisit,
+    Pose2D,
+    RobotPath,
+    RobotPose,
+    RobotState,
+    Twist2D,
 )
 
 LONG_ID = "r" * 48
