@@ -56,6 +56,8 @@ def senders(acl: dict[str, Any], message: str, key: str) -> set[str]:
 PUBLISHERS: dict[str, list[tuple[str, str, set[str]]]] = {
     "state": [("put", K.state("g1_0"), {"g1_0"})],
     "checkpoint": [("put", K.checkpoint("g1_0"), {"g1_0"})],
+    "pose": [("put", K.pose("g1_1"), {"g1_1"})],
+    "path": [("put", K.path("g1_0"), {"g1_0"})],
     "trace": [("put", K.trace("g1_1"), {"g1_1"})],
     "intruder": [("put", K.intruder("g1_0"), {"g1_0"})],
     "speech": [("put", K.speech("g1_0"), {"g1_0"})],
