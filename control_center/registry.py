@@ -34,14 +34,15 @@ class RobotRecord:
 
     Attributes:
         robot_id: the robot.
-        token: its liveliness token is present.
+        token: its liveliness token is present (True), withdrawn (False), or not heard of
+            yet (None).
         state: its latest RobotState, None until one arrives.
         last_seen: fleet time of the tick at which its latest state was taken in.
         path: its latest RobotPath's points, () until one arrives.
     """
 
     robot_id: str
-    token: bool = False
+    token: bool | None = None
     state: RobotState | None = None
     last_seen: float = 0.0
     path: tuple[tuple[float, float], ...] = ()
@@ -215,7 +216,12 @@ class FleetRegistry:
             visits.append(visit)
 
     def _is_live(self, rec: RobotRecord, now: float) -> bool:
-        if not rec.token or rec.state is None:
+        if rec.state is None or rec.token is False:
+            return False
+        # Sync mode joins a robot at the tick after its first state's stamp: its token arrives
+        # at some wall time, and waiting for it would make the join tick (and the patrol
+        # plan) a race. Its withdrawal still makes the robot leave.
+        if rec.token is None and not self.lockstep:
             return False
         return self.state_timeout is None or now - rec.last_seen <= self.state_timeout
 

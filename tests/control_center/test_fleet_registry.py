@@ -55,6 +55,19 @@ def test_sync_mode_keeps_a_quiet_robot_while_its_token_lives():
     assert reg.update(1e6).left == () and reg.live == ["g1_0"]
 
 
+def test_sync_mode_joins_a_robot_on_its_state_whenever_its_token_arrives():
+    reg = FleetRegistry(KEYS, state_timeout=None, lockstep=True)
+    reg.on_state(KEYS.state("g1_0"), state("g1_0", stamp=0.0))
+    assert reg.update(0.0).joined == ()  # held to the tick after its stamp
+    assert reg.update(0.05).joined == ("g1_0",)  # no token heard of yet: it joins all the same
+    reg.on_token("g1_0", True)
+    assert reg.update(0.1).joined == () and reg.live == ["g1_0"]
+    reg.on_token("g1_0", False)
+    assert reg.update(0.15).left == ("g1_0",)
+    reg.on_state(KEYS.state("g1_0"), state("g1_0", stamp=0.15))
+    assert reg.update(0.2).joined == ()  # a withdrawn token keeps it out
+
+
 def _path(robot_id: str, stamp: float, x: float) -> RobotPath:
     return RobotPath(robot_id=robot_id, stamp=stamp, points=[(1.0, 2.0), (x, 2.0)])
 
