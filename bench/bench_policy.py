@@ -53,7 +53,7 @@ def in_process(robots: int, seconds: float) -> dict[str, Any]:
 
     world = build_world(load_facility("default"), [f"g1_{i}" for i in range(robots)])
     loco = DynamicsLocomotion(world, mujoco.MjData(world.model))
-    policy = lp.MlpPolicy.load(REPO / "fleet" / "legged" / "policies" / "early_cpu_seed0.npz")
+    policy = lp.MlpPolicy.load(REPO / "fleet" / "legged" / "policies" / "cpu_seed2.npz")
     actions = {r: (np.zeros(12), np.zeros(12)) for r in loco.robot_ids}
 
     def control(t: float) -> None:

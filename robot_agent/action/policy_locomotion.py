@@ -40,7 +40,7 @@ FALL_HEIGHT = 0.5
 """m, a pelvis below this is a fall, as in training."""
 
 REPO = Path(__file__).resolve().parents[2]
-DEFAULT_POLICY = REPO / "fleet" / "legged" / "policies" / "early_cpu_seed0.npz"
+DEFAULT_POLICY = REPO / "fleet" / "legged" / "policies" / "cpu_seed2.npz"
 """The committed policy (a file in the repository; the agent never imports fleet/)."""
 
 

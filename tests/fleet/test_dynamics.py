@@ -21,7 +21,7 @@ from shared.g1 import (
     G1_STANDING_HEIGHT,
 )
 
-POLICY = "fleet/legged/policies/early_cpu_seed0.npz"
+POLICY = "fleet/legged/policies/cpu_seed2.npz"
 TICK = 0.05
 
 

@@ -166,13 +166,15 @@ def test_a_policy_robot_walks_falls_is_alerted_and_stood_up_and_the_seed_repeats
     assert [round(m.stamp, 6) for m in states] == [round(0.02 * k, 6) for k in range(300)]
     assert [m.stamp for m in cmds] == [m.stamp for m in states]
     # The joints move under the policy's targets: where a leg target moves, its joint follows
-    # within two control steps (0.1 s before the push to 0.9 s; measured correlation 0.56).
+    # within two control steps (0.1 s before the push to 0.9 s). Measured correlation 0.28 with
+    # the walking cpu_seed2 policy (0.56 with the earlier one, which only stood: a walking
+    # robot's stance leg is held by the ground); targets the simulator ignored would give ~0.
     legs = np.asarray(lp.ACTION_JOINT_INDICES)
     q = np.array([m.q for m in states])[5:48, legs]
     target = np.array([m.q for m in cmds])[5:48, legs]
     assert np.ptp(q, axis=0).max() > 0.05 and np.ptp(target, axis=0).max() > 0.05
     sent, followed = np.diff(target[:-2], axis=0), q[3:] - q[1:-2]
-    assert np.corrcoef(sent.ravel(), followed.ravel())[0, 1] > 0.3
+    assert np.corrcoef(sent.ravel(), followed.ravel())[0, 1] > 0.15
     # Pushed over: fallen on the wire, alerted once, stood up by the simulator, counted.
     final = first["status"][-1]
     assert final.finished and final.robots[0].falls == 1 and final.robots[0].resets == 1 and not final.robots[0].fallen
