@@ -466,10 +466,10 @@ class Agent:
             return 0.0, 0.0, 0.0
         if self._looks:
             return self._look(pose, velocity, now)
-        if patrol.reached(pose[0], pose[1]) and self._just_visited(patrol.goal.id, now):
-            patrol.goal_since = now  # holding at it is not being overdue
-            return 0.0, 0.0, 0.0
         if patrol.reached(pose[0], pose[1]):
+            if self._just_visited(patrol.goal.id, now):
+                patrol.goal_since = now  # holding at it is not being overdue
+                return 0.0, 0.0, 0.0
             visit = CheckpointVisit(robot_id=self.config.robot_id, checkpoint_id=patrol.goal.id, stamp=now)
             self.visits = [*self.visits[-(MAX_RECENT_VISITS - 1):], visit]
             put(self._session, self.keys.checkpoint(self.config.robot_id), visit)

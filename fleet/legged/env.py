@@ -136,6 +136,8 @@ class G1LeggedEnv:
         self._qadr = np.array([base.jnt_qposadr[joint_ids[i]] for i in self._joint_cols])
         self._vadr = np.array([base.jnt_dofadr[joint_ids[i]] for i in self._joint_cols])
         self._act_cols = np.array([G1_JOINT_NAMES.index(base.actuator(i).name) for i in range(base.nu)])
+        self._leg_acts = np.array([list(self._act_cols).index(i) for i in lp.ACTION_JOINT_INDICES])
+        """Actuator indices of the 12 leg joints, in action order."""
         self._leg = np.asarray(lp.ACTION_JOINT_INDICES)
         self._default_q = np.asarray(G1_DEFAULT_JOINT_POS, dtype=np.float64)
         self._pool = ThreadPoolExecutor(self.cfg.num_threads) if self.cfg.num_threads > 1 else None
@@ -210,8 +212,7 @@ class G1LeggedEnv:
         qvel = np.stack([d.qvel for d in self.datas])
         quat = qpos[:, 3:7]
         feet = np.stack([d.geom_xpos[self._feet] for d in self.datas])
-        tau = np.zeros((self.num_envs, len(G1_JOINT_NAMES)))
-        tau[:, self._act_cols] = np.stack([d.actuator_force for d in self.datas])
+        tau = np.stack([d.actuator_force[self._leg_acts] for d in self.datas])
         q = np.tile(self._default_q, (self.num_envs, 1))  # welded joints read their default pose
         q[:, self._joint_cols] = qpos[:, self._qadr]
         qd = np.zeros_like(q)
@@ -225,7 +226,7 @@ class G1LeggedEnv:
             "gravity_b": lp.projected_gravity(quat),
             "q": q,
             "qd": qd,
-            "tau": tau[:, self._leg],
+            "tau": tau,
             "foot_z": foot_z,
             "foot_xy": feet[:, :, :2],
             "contact": foot_z < 0.01,

@@ -35,6 +35,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 from robot_agent.decision.context import XY, Incident
@@ -181,6 +182,20 @@ class Fire:
     def system(self) -> str | None:
         return choose_system(self.h, self.site, self.spill["agents_allowed"])
 
+    @cached_property
+    def search(self) -> Decision | None:
+        """The next step of the search for the smoke's flame, None when there is none to make.
+
+        Smoke not placed on a flame (none seen, or one seen too far for depth) is traced up the
+        plume to its source (`planner_smoke`); not among chemicals, where the hazmat standoff
+        keeps the robot away. Cached: both `out` and the `seek` rule ask.
+        """
+        fix = self.h.data("perception_depth_localize")
+        if self.inc.hazard != "smoke" or (fix is not None and fix["kind"] == "fire") or self.discharged \
+                or self.spill["hazmat"]:
+            return None
+        return seek_source(self.h, self.inc, self.now)
+
     @property
     def discharged(self) -> bool:
         return any(s.ok for s in self.h.calls(SUPPRESS, action="discharge"))
@@ -262,19 +277,14 @@ def electrical_first(f: Fire) -> Decision | None:
 
 
 def out(f: Fire) -> Decision | None:
-    if seek(f) is not None:  # looks at the alerted place miss a source burning elsewhere
+    if f.search is not None:  # looks at the alerted place miss a source burning elsewhere
         return None
     return _wrap_up(f.h, f.inc, f.where) if is_out(f.h, f.inc.hazard == "smoke", f.here) else None
 
 
 def seek(f: Fire) -> Decision | None:
-    """Smoke not placed on a flame (none seen, or one seen too far for depth): walk up the plume
-    to find its source (`planner_smoke`); not among chemicals, where the hazmat standoff keeps
-    the robot away."""
-    fix = f.h.data("perception_depth_localize")
-    if f.inc.hazard != "smoke" or (fix is not None and fix["kind"] == "fire") or f.discharged or f.spill["hazmat"]:
-        return None
-    return seek_source(f.h, f.inc, f.now)
+    """Walk up the plume to look for the smoke's flame (`Fire.search`)."""
+    return f.search
 
 
 def tell_control_center(f: Fire) -> Decision | None:
