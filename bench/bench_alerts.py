@@ -27,6 +27,7 @@
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import os
@@ -284,14 +285,18 @@ def state_publisher(port: int, robots: int, rate: float, duration: float) -> Non
         tokens = [session.liveliness().declare_token(keys.alive(f"g1_{i}")) for i in range(robots)]
         start = time.monotonic()
         print("publishing", flush=True)
-        while (t := time.monotonic() - start) < duration:
-            for i in range(robots):
-                a = 0.3 * t + i
-                x, y = 5.0 + 2.5 * i, 10.0 + 3.0 * math.sin(a)
-                put(session, keys.state(f"g1_{i}"), RobotState(
-                    robot_id=f"g1_{i}", stamp=time.time(), pose=Pose2D(x=x, y=y, yaw=a), twist=Twist2D(vx=0.5),
-                    mode="patrol", task_id="", goal_checkpoint="", battery=0.8))
-            time.sleep(max(0.0, 1.0 / rate - (time.monotonic() - start - t)))
+        # Robot i sends at i / robots of each period: real robots' clocks are not in phase.
+        slot = 1.0 / (rate * robots)
+        for n in itertools.count():
+            if (t := n * slot) >= duration:
+                break
+            time.sleep(max(0.0, start + t - time.monotonic()))
+            i = n % robots
+            a = 0.3 * t + i
+            x, y = 5.0 + 2.5 * i, 10.0 + 3.0 * math.sin(a)
+            put(session, keys.state(f"g1_{i}"), RobotState(
+                robot_id=f"g1_{i}", stamp=time.time(), pose=Pose2D(x=x, y=y, yaw=math.remainder(a, math.tau)), twist=Twist2D(vx=0.5),
+                mode="patrol", task_id="", goal_checkpoint="", battery=0.8))
         for tok in tokens:
             tok.undeclare()
 

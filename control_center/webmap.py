@@ -237,9 +237,7 @@ class WebMap:
         st = self._state
         next_scene = next_alerts = 0.0
         while not st.stop.is_set():
-            dirty = st.alerts_dirty and st.alerts_source is not None
-            wait = max(0.0, next_alerts - time.monotonic()) if dirty else self._period
-            st.wake.wait(timeout=wait)
+            st.wake.wait(timeout=self._until_due(next_scene, next_alerts))
             st.wake.clear()
             if st.stop.is_set():
                 continue
@@ -258,9 +256,23 @@ class WebMap:
                         self._render(snapshot)
                     if st.shown_alerts is not None:
                         self._render_hazards(st.shown_alerts)
-                    st.shown, st.hazards_shown, next_scene = snapshot, st.shown_alerts, now + self._period
+                    # On a fixed beat (not `now + period`): a wake-up's lateness must not add up.
+                    st.shown, st.hazards_shown = snapshot, st.shown_alerts
+                    next_scene = max(next_scene + self._period, now)
             except (RuntimeError, ValueError) as exc:  # a closing server, a bad value
                 log.warning("web map update failed: %s", exc)
+                next_scene = time.monotonic() + self._period  # not again at once
+
+    def _until_due(self, next_scene: float, next_alerts: float) -> float:
+        """Seconds to sleep: until what is waiting may be drawn, else a period. Sleeping a
+        whole period past a snapshot that came just before `next_scene` would halve the rate."""
+        st = self._state
+        due = []
+        if st.alerts_dirty and st.alerts_source is not None:
+            due.append(next_alerts)
+        if st.pending is not st.shown or st.shown_alerts is not st.hazards_shown:
+            due.append(next_scene)
+        return max(0.0, min(due) - time.monotonic()) if due else self._period
 
     def _render(self, snap: FleetSnapshot) -> None:
         st = self._state

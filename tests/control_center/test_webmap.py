@@ -3,6 +3,7 @@ with its goal, and the alert view is pulled from its source when told it changed
 
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 
 import pytest
@@ -62,3 +63,17 @@ def test_the_alert_view_is_pulled_when_it_changed(webmap, wait_until):
     webmap.alerts_changed()
     wait_until(lambda: row.resolve.disabled and not webmap._state.hazards, what="resolved: buttons off, marker gone")
     assert row.button.disabled and "resolved by Grace" in row.content
+
+
+def test_a_new_snapshot_waits_for_its_slot_not_a_whole_period(webmap):
+    """Sleeping a full period past a snapshot that came just before its slot halved the map's
+    rate (5.7 instead of 10 updates a second with 20 robots)."""
+    st = webmap._state
+    st.stop.set()
+    st.wake.set()
+    st.thread.join(timeout=2.0)  # drive the loop's timing by hand
+    now = time.monotonic()
+    assert webmap._until_due(now + 1.0, now + 1.0) == pytest.approx(0.1)  # nothing waits: a period
+    webmap.show(_view(None, 1.0))
+    assert 0.9 < webmap._until_due(now + 1.0, now + 5.0) <= 1.0
+    assert webmap._until_due(now - 1.0, now + 5.0) == 0.0
