@@ -4,8 +4,9 @@
     --listen tcp/127.0.0.1:PORT --ui-port P --db TMP`), a headless system Chromium page on
     the map (playwright, never `playwright install`), and N Alerts published one at a time
     from this process, each with a unique summary; each is timed from just before the put
-    until `document.body.innerText` contains the summary (page.wait_for_function, polled
-    every animation frame); with --gap S each waits S seconds after the one before is shown
+    (time.time()) until the summary enters the page's DOM (Date.now() in a MutationObserver:
+    the same machine's clock), and the bench waits until `document.body.innerText` shows it
+    before it sends the next; with --gap S each waits S seconds after the one before is shown
     (a browser done drawing, as between alerts at human rates; 0: back to back, the browser
     still drawing the previous alert's hazard marker). One warm-up alert is not counted. The server's share: until the
     viser websocket frame carrying the summary reaches the page (playwright's framereceived,
@@ -17,7 +18,7 @@
     every outbox is empty (or a drain timeout). Alerts stored = rows in the DB's `alerts` table
     after the center stops; lost = sent - stored. The center's peak RSS is its VmHWM.
 (c) Map update rate: a control center with its web map, a subprocess (--state-publisher)
-    playing 20 robots (liveliness token + 10 Hz RobotStates, walking), and a Chromium page
+    playing 20 robots (liveliness token + 10 Hz RobotStates at staggered phases, walking), and a Chromium page
     on the map counting the viser websocket frames it receives per second (what the browser
     actually gets: each frame carries scene/GUI updates). Measured with no robots too.
 
@@ -145,6 +146,18 @@ def _viser_frame(payload: bytes) -> bytes:
         return b""
 
 
+# When each bench alert's text entered the page (the browser's wall clock, ms), taken by a
+# MutationObserver as the DOM changes; `wait_for_function` polls on animation frames, which
+# software WebGL makes rare, and would add up to a frame to every sample.
+DOM_WATCH = """
+window.__shown = {};
+document.addEventListener("DOMContentLoaded", () => new MutationObserver(() => {
+  for (const m of document.body.textContent.matchAll(/bench alert \\d+ [0-9a-f]{8}/g))
+    if (!(m[0] in window.__shown)) window.__shown[m[0]] = Date.now();
+}).observe(document.body, {subtree: true, childList: true, characterData: true}));
+"""
+
+
 def bench_latency(n: int, tmp: Path, gap: float = 0.0) -> dict[str, Any]:
     from playwright.sync_api import sync_playwright
 
@@ -165,17 +178,18 @@ def bench_latency(n: int, tmp: Path, gap: float = 0.0) -> dict[str, Any]:
             frames: list[tuple[float, bytes]] = []  # (perf_counter when playwright hands it over, payload)
             page.on("websocket", lambda ws: ws.on("framereceived", lambda payload: frames.append(
                 (time.perf_counter(), payload if isinstance(payload, bytes) else payload.encode()))))
+            page.add_init_script(DOM_WATCH)
             page.goto(url, wait_until="load", timeout=60_000)
             for k in range(n + 1):
                 summary = f"bench alert {k} {os.urandom(4).hex()}"
                 alert = Alert(alert_id=f"g1_9-{k + 1}", robot_id="g1_9", stamp=time.time(), hazard="fire",
                               severity=0.5, stage=1, position=(5.0 + k, 20.0, 0.5), summary=summary)
                 time.sleep(gap)
-                t0 = time.perf_counter()
+                t0, wall0 = time.perf_counter(), time.time()
                 put(session, keys.alert(alert.alert_id), alert)
                 page.wait_for_function(f"() => document.body.innerText.includes({json.dumps(summary)})",
                                        timeout=30_000)
-                shown_ms = (time.perf_counter() - t0) * 1000
+                shown_ms = page.evaluate("s => window.__shown[s]", summary) - wall0 * 1000
                 needle = summary.encode()
                 arrived = next((t for t, payload in frames if needle in _viser_frame(payload)), None)
                 if k:  # the first one warms up the panel
