@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -27,6 +28,7 @@ from tqdm import tqdm
 
 from fleet.legged.env import UPPER_BODIES, EnvConfig, G1LeggedEnv
 from fleet.legged.export import export_actor
+from fleet.legged.rewards import DEFAULT_SCALES
 
 
 @dataclass(frozen=True)
@@ -51,6 +53,8 @@ class TrainConfig:
     upper_body: str = "rigid"
     """The env's waist and arms: welded ("rigid", 12 DoF) or PD-held ("pd", the fleet's 29 DoF)."""
     hidden_dims: tuple[int, ...] = (512, 256, 128)
+    reward_scales: tuple[tuple[str, float], ...] = ()
+    """(term, scale) pairs that replace the env's defaults (rewards.DEFAULT_SCALES)."""
     env: EnvConfig | None = None
     """Overrides the env config (num_envs and episode length are still taken from above)."""
     extra: dict = field(default_factory=dict)
@@ -59,7 +63,8 @@ class TrainConfig:
     def env_config(self) -> EnvConfig:
         base = self.env or EnvConfig()
         return replace(base, num_envs=self.num_envs, episode_length_s=self.episode_length_s,
-                       num_threads=self.num_threads, upper_body=self.upper_body)
+                       num_threads=self.num_threads, upper_body=self.upper_body,
+                       reward_scales=base.reward_scales | dict(self.reward_scales))
 
     def runner_config(self) -> dict:
         """rsl_rl OnPolicyRunner train_cfg (rsl-rl-lib 5.x schema). A fresh dict every call."""
@@ -224,6 +229,20 @@ def train(cfg: TrainConfig, progress: bool = True) -> dict:
             "plot": str(log_dir / "training.png"), "final": history[-1] if history else {}}
 
 
+def reward_scale(text: str) -> tuple[str, float]:
+    """`--reward-scale TERM=SCALE`, e.g. track_ang_vel_z=1.0."""
+    name, sep, value = text.partition("=")
+    if not sep or name not in DEFAULT_SCALES:
+        raise argparse.ArgumentTypeError(f"{text!r}: want TERM=SCALE, TERM one of {', '.join(DEFAULT_SCALES)}")
+    try:
+        scale = float(value)
+    except ValueError:
+        scale = math.nan
+    if not math.isfinite(scale):
+        raise argparse.ArgumentTypeError(f"{text!r}: the scale must be a finite number")
+    return name, scale
+
+
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     d = TrainConfig()
@@ -241,12 +260,14 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--upper-body", choices=UPPER_BODIES, default=d.upper_body,
                    help="waist and arms welded (12 DoF, faster) or held by PD (the fleet's 29 DoF)")
     p.add_argument("--max-wall-s", type=float, default=None, help="stop early after this long")
+    p.add_argument("--reward-scale", type=reward_scale, action="append", default=[], metavar="TERM=SCALE",
+                   help="replace one reward term's scale (repeatable)")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
     cfg = TrainConfig(num_envs=a.num_envs, iterations=a.iterations, seed=a.seed, device=a.device,
                       horizon=a.horizon, log_dir=a.log_dir, resume=a.resume, save_interval=a.save_interval,
                       episode_length_s=a.episode_length, num_threads=a.num_threads,
-                      upper_body=a.upper_body, max_wall_s=a.max_wall_s)
+                      upper_body=a.upper_body, max_wall_s=a.max_wall_s, reward_scales=tuple(a.reward_scale))
     out = train(cfg, progress=not a.no_progress)
     print(json.dumps({k: v for k, v in out.items() if k != "final"}, indent=1))
     print("final:", json.dumps({k: round(v, 4) for k, v in out["final"].items()}))

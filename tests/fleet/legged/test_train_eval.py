@@ -68,3 +68,17 @@ def test_evaluation_skips_a_missing_peer(tmp_path: Path) -> None:
     cfg = EvalConfig(commands=((0.0, 0.0, 0.0),), duration=0.1, settle=0.0, push_forces=())
     res = evaluate(random_policy(tmp_path / "p.npz"), tmp_path / "e", cfg, reference=tmp_path / "nowhere")
     assert "lacks" in res["peer"]["skipped"]
+
+
+def test_a_reward_scale_flag_replaces_one_term_and_bad_ones_are_refused() -> None:
+    pytest.importorskip("rsl_rl")
+    import argparse
+
+    from fleet.legged.rewards import DEFAULT_SCALES
+    from fleet.legged.train import TrainConfig, reward_scale
+
+    scales = TrainConfig(reward_scales=(reward_scale("track_ang_vel_z=1.25"),)).env_config.reward_scales
+    assert scales == DEFAULT_SCALES | {"track_ang_vel_z": 1.25}
+    for bad in ("track_ang_vel_z", "no_such_term=1", "track_ang_vel_z=fast", "track_ang_vel_z=inf"):
+        with pytest.raises(argparse.ArgumentTypeError):
+            reward_scale(bad)
