@@ -247,7 +247,7 @@ def storm_sender(port: int, robots: int, first: int, rate: float, duration: floa
             time.sleep(0.05)
         left = sum(len(s.unreceipted) for s in senders)
         print(json.dumps({"sent": sent, "raise_seconds": raised_for, "drain_seconds": time.monotonic() - drain_start,
-                          "unreceipted": left}), flush=True)
+                          "unreceipted": left, "cpu_s": time.process_time()}), flush=True)
         for s in senders:
             s.close()
 
@@ -274,6 +274,7 @@ def bench_storm(robots: int, rate: float, duration: float, tmp: Path, procs: int
                   "raise_seconds": max(r["raise_seconds"] for r in parts),
                   "drain_seconds": max(r["drain_seconds"] for r in parts),
                   "unreceipted": sum(r["unreceipted"] for r in parts),
+                  "sender_cpu_s": sum(r["cpu_s"] for r in parts),
                   "center_peak_rss_mib": center.peak_rss() / MIB}
     finally:
         center.stop()

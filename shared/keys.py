@@ -97,11 +97,14 @@ class Keys:
     def alert(self, alert_id: str = "*") -> str:
         return self._id_key("alert", alert_id)
 
-    def alert_receipt(self, alert_id: str = "*") -> str:
-        return self._id_key("alert", alert_id, "receipt")
+    def alert_receipt(self, alert_id: str = "*", *, of_robot: str | None = None) -> str:
+        """An alert's receipt; `of_robot=ID` instead: the receipts of every alert of that robot
+        (ids "{ID}-{n}"), so that a robot decodes its own, not the whole fleet's."""
+        return self._alert_key(alert_id, of_robot, "receipt")
 
-    def alert_ack(self, alert_id: str = "*") -> str:
-        return self._id_key("alert", alert_id, "ack")
+    def alert_ack(self, alert_id: str = "*", *, of_robot: str | None = None) -> str:
+        """An alert's acknowledgement; `of_robot` as for `alert_receipt`."""
+        return self._alert_key(alert_id, of_robot, "ack")
 
     def incident(self, incident_id: str = "*") -> str:
         return self._id_key("incident", incident_id)
@@ -145,6 +148,12 @@ class Keys:
         if ident != "*":
             check_id(ident, f"{kind} id")
         return "/".join((self.prefix, kind, ident, *rest))
+
+    def _alert_key(self, alert_id: str, of_robot: str | None, what: str) -> str:
+        if of_robot is None:
+            return self._id_key("alert", alert_id, what)
+        check_id(of_robot, "robot id")
+        return "/".join((self.prefix, "alert", f"{of_robot}-$*", what))  # $*: within the chunk
 
     def _robot_or_wild(self, robot_id: str, *rest: str) -> str:
         if robot_id == "*":

@@ -156,6 +156,8 @@ def _key_patterns() -> dict[str, list[str]]:
             calls: list[dict[str, str]] = [{}]
             placeholders = dict(_PLACEHOLDERS)
             for p in params:
+                if p.name == "of_robot":
+                    continue  # the same key for one robot's ids, a subscription: the prose says it
                 if p.name == "robot_id":
                     values = [_ROBOT]
                 elif p.name == "participant":

@@ -88,14 +88,17 @@ class AlertSender:
         self.acks: dict[str, AlertAck] = {}
         self.receipts: dict[str, AlertReceipt] = {}
         self.drops = DropCounter()
+        # The subscriptions take "{robot_id}-" and anything; this keeps exactly its own ids.
         self._own = re.compile(rf"^{re.escape(robot_id)}-\d+$")
         self._inbox: queue.SimpleQueue[AlertReceipt | AlertAck] = queue.SimpleQueue()
         self._pending: dict[str, _Pending] = {}
         self._next_seq: int | None = None
         self._load_outbox()
         self._subs = [
-            session.declare_subscriber(keys.alert_receipt("*"), typed_handler(AlertReceipt, self._on_msg, self.drops)),
-            session.declare_subscriber(keys.alert_ack("*"), typed_handler(AlertAck, self._on_msg, self.drops)),
+            session.declare_subscriber(keys.alert_receipt(of_robot=robot_id),
+                                       typed_handler(AlertReceipt, self._on_msg, self.drops)),
+            session.declare_subscriber(keys.alert_ack(of_robot=robot_id),
+                                       typed_handler(AlertAck, self._on_msg, self.drops)),
         ]
 
     # ------------------------------------------------------------- state on disk

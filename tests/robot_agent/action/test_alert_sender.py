@@ -79,3 +79,23 @@ def test_other_robots_receipts_are_ignored(link, tmp_path):
     sender = AlertSender(robot_session, Keys(), "g1", state_dir=tmp_path)
     assert sender._own.match("g1-7") and not sender._own.match("g1-0-7") and not sender._own.match("g1_0-7")
     sender.close()
+
+
+def test_a_robot_decodes_only_its_own_receipts_and_acks(link, tmp_path):
+    """The fleet's receipts are not every robot's to decode: with 20 robots in a storm that was
+    most of an agent's CPU. Bad payloads show what reaches the decoder (each one is a drop)."""
+    center_session, robot_session = link
+    keys = Keys()
+    sender = AlertSender(robot_session, keys, "g1_1", state_dir=tmp_path)
+    time.sleep(0.5)  # let the subscriptions reach the center's session
+    try:
+        for other in ("g1_11-1", "g1_0-1", "g1-1"):
+            center_session.put(keys.alert_receipt(other), b"not msgpack")
+            center_session.put(keys.alert_ack(other), b"not msgpack")
+        center_session.put(keys.alert_receipt("g1_1-1"), b"not msgpack")
+        center_session.put(keys.alert_ack("g1_1-1"), b"not msgpack")
+        assert _until(lambda: sender.drops.count >= 2, lambda: None), "its own keys never arrived"
+        time.sleep(0.3)
+        assert sender.drops.count == 2
+    finally:
+        sender.close()
