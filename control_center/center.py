@@ -244,7 +244,7 @@ class ControlCenter:
             task = goal or self._tasks.get(r)
             views.append(RobotView(rec.state, task.task_id if task else "", rec.last_seen, goal, rec.path))
         visits = {cp: v.stamp for cp, v in self.registry.last_visits.items()}
-        return FleetSnapshot(now, self.config.sync, tuple(views), visits)
+        return FleetSnapshot(now, self.config.sync, tuple(views), visits, self.perimeter.views())
 
     def close(self) -> None:
         """Stop the web map, undeclare everything and close the session."""

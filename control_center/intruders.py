@@ -12,6 +12,7 @@ when the zone has had no sighting for `lost_after` seconds or its incident is re
 from __future__ import annotations
 
 import logging
+from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -20,6 +21,7 @@ import zenoh
 from control_center.goals import AVAILABLE_MODES, GoalBook, GoalRequest
 from control_center.inbox import Inbox
 from control_center.perimeter import IntruderTrack, PerimeterPlanner
+from control_center.snapshot import IntruderView
 from control_center.store import AlertStore
 from shared.codec import WireError
 from shared.facility import Facility
@@ -32,7 +34,9 @@ log = logging.getLogger(__name__)
 LOST_AFTER = 15.0
 """Fleet seconds without a sighting of a zone after which its perimeter is released."""
 HORIZON = 5.0
-"""Seconds ahead the track is predicted to order the exits."""
+"""Seconds ahead the track is predicted to order the exits (and the map draws its path)."""
+TRAIL_POINTS = 120
+"""Fused positions the map's trail keeps per intruder (one per tick with a sighting)."""
 
 
 @dataclass
@@ -43,6 +47,7 @@ class _Perimeter:
     alert_id: str = ""
     reporters: dict[str, float] = field(default_factory=dict)
     """robot id -> stamp of its latest sighting of this zone."""
+    trail: deque[tuple[float, float]] = field(default_factory=lambda: deque(maxlen=TRAIL_POINTS))
 
 
 class PerimeterService:
@@ -90,6 +95,12 @@ class PerimeterService:
         p = self._active.get(zone)
         return p.track if p else None
 
+    def views(self) -> tuple[IntruderView, ...]:
+        """The tracked intruders for the map: each one's trail and predicted path."""
+        ahead = range(1, int(HORIZON) + 1)
+        return tuple(IntruderView(zone, tuple(p.trail), tuple(_rounded(p.track.predict(t)) for t in ahead))
+                     for zone, p in sorted(self._active.items()) if p.trail)
+
     def step(self, now: float, robots: Mapping[str, RobotState], book: GoalBook) -> None:
         """Take in sightings, release lost perimeters, re-plan the zones that had news."""
         fresh: set[str] = set()
@@ -105,6 +116,9 @@ class PerimeterService:
             p.alert_id = s.alert_id
             p.reporters[s.robot_id] = max(p.reporters.get(s.robot_id, 0.0), s.stamp)
             fresh.add(s.zone)
+        for zone in fresh:
+            track = self._active[zone].track
+            self._active[zone].trail.append(_rounded(track.position))
         for zone in sorted(self._active):
             p = self._active[zone]
             incident = self.store.incident_of_alert(p.alert_id)
@@ -149,3 +163,7 @@ class PerimeterService:
 
 def _owner(zone: str) -> str:
     return f"perimeter/{zone}"
+
+
+def _rounded(xy: tuple[float, float]) -> tuple[float, float]:
+    return round(xy[0], 2), round(xy[1], 2)

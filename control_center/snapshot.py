@@ -28,6 +28,21 @@ class RobotView:
 
 
 @dataclass(frozen=True)
+class IntruderView:
+    """One intruder the control center tracks, as the map shows it.
+
+    Attributes:
+        zone: the zone whose perimeter tracks it.
+        trail: its fused (Kalman) positions so far, oldest first, (x, y) in metres.
+        predicted: where the track puts it 1, 2, ... s after its latest sighting, (x, y).
+    """
+
+    zone: str
+    trail: tuple[tuple[float, float], ...]
+    predicted: tuple[tuple[float, float], ...] = ()
+
+
+@dataclass(frozen=True)
 class FleetSnapshot:
     """What the map shows at one moment.
 
@@ -36,9 +51,11 @@ class FleetSnapshot:
         sim_time: True when `stamp` is simulation seconds, False when it is Unix time.
         robots: live robots, sorted by id.
         last_visits: checkpoint id -> fleet time of its latest visit.
+        intruders: tracked intruders, sorted by zone.
     """
 
     stamp: float
     sim_time: bool = False
     robots: tuple[RobotView, ...] = ()
     last_visits: Mapping[str, float] = field(default_factory=dict)
+    intruders: tuple[IntruderView, ...] = ()

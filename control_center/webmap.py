@@ -39,7 +39,7 @@ from control_center.floorplan import (
     legend_html,
     yaw_to_wxyz,
 )
-from control_center.snapshot import FleetSnapshot, RobotView
+from control_center.snapshot import FleetSnapshot, IntruderView, RobotView
 from control_center.store import IncidentRow
 from shared.facility import Facility
 from shared.messages import GoalTask
@@ -77,6 +77,9 @@ SCENE_AFTER_PANEL = 0.03
 websocket frames: viser's client applies a frame of GUI messages as it arrives, but one that
 also holds scene nodes only at its next 3D frame (hundreds of ms with software WebGL)."""
 GOAL_RADIUS = 0.45
+INTRUDER_HEIGHT = 1.7
+PREDICTED_COLOUR: Rgb = (232, 190, 255)
+"""An intruder's predicted path: a light shade of its trail's colour."""
 OperatorCallback = Callable[[str, str, str], AckResult]
 """(alert or incident id, operator, note) -> the outcome."""
 
@@ -101,6 +104,19 @@ class _HazardNodes:
     disc: viser.MeshHandle
     label: viser.LabelHandle
     key: tuple = ()
+
+
+@dataclass
+class _IntruderNodes:
+    trail: viser.LineSegmentsHandle
+    predicted: viser.LineSegmentsHandle
+    marker: viser.MeshHandle
+    label: viser.LabelHandle
+    key: tuple = ()
+
+    def remove(self) -> None:
+        for handle in (self.trail, self.predicted, self.marker, self.label):
+            handle.remove()
 
 
 @dataclass
@@ -135,6 +151,7 @@ class _WebMapState:
     timeline: viser.GuiMarkdownHandle | None = None
     alert_rows: dict[str, _AlertRow] = field(default_factory=dict)
     hazards: dict[str, _HazardNodes] = field(default_factory=dict)
+    intruders: dict[str, _IntruderNodes] = field(default_factory=dict)
     alerts_source: Callable[[], AlertsView] | None = None
     alerts_dirty: bool = False
     shown_alerts: AlertsView | None = None
@@ -285,6 +302,7 @@ class WebMap:
                 self._render_goal(gone, nodes, None)
             for view in snap.robots:
                 self._render_robot(view)
+            self._render_intruders(snap.intruders)
             for cp_id, marker in st.markers.items():
                 colour = visit_colour(snap.stamp, snap.last_visits.get(cp_id))
                 if st.marker_colours.get(cp_id) != colour:
@@ -315,8 +333,7 @@ class WebMap:
         if path != nodes.path_points and time.monotonic() - nodes.path_sent >= 1.0 / PATH_RATE:
             nodes.path_sent = time.monotonic()
             if len(path) >= 2:
-                pts = np.array([(x, y, 0.08) for x, y in path], np.float32)
-                nodes.path.points = np.stack([pts[:-1], pts[1:]], axis=1)
+                nodes.path.points = _segments(path, z=0.08)
             nodes.path.visible = len(path) >= 2
             nodes.path_points = path
         text = f"{s.robot_id} · {s.mode}"
@@ -324,6 +341,37 @@ class WebMap:
             nodes.label.text = text
             nodes.text = text
         self._render_goal(s.robot_id, nodes, view.goal)
+
+    def _render_intruders(self, intruders: tuple[IntruderView, ...]) -> None:
+        st = self._state
+        for gone in sorted(set(st.intruders) - {i.zone for i in intruders}):
+            st.intruders.pop(gone).remove()
+        for view in intruders:
+            nodes = st.intruders.get(view.zone) or self._add_intruder(view.zone)
+            st.intruders[view.zone] = nodes
+            key = (view.trail[-1], len(view.trail), view.predicted)
+            if key == nodes.key:
+                continue
+            nodes.key = key
+            x, y = view.trail[-1]
+            nodes.marker.position = (x, y, INTRUDER_HEIGHT / 2)
+            nodes.label.position = (x, y, INTRUDER_HEIGHT + 0.4)
+            nodes.trail.points, nodes.trail.visible = _segments(view.trail), len(view.trail) >= 2
+            ahead = (view.trail[-1], *view.predicted)
+            nodes.predicted.points, nodes.predicted.visible = _segments(ahead), len(ahead) >= 2
+
+    def _add_intruder(self, zone: str) -> _IntruderNodes:
+        scene, colour = self._state.server.scene, HAZARD_COLOURS["intruder"]
+        root = f"/intruders/{zone}"
+        empty = np.zeros((1, 2, 3), np.float32)
+        return _IntruderNodes(
+            trail=scene.add_line_segments(f"{root}/trail", empty, colour, thickness=0.25, visible=False),
+            predicted=scene.add_line_segments(f"{root}/predicted", empty, PREDICTED_COLOUR, thickness=0.25,
+                                              visible=False),
+            marker=scene.add_cylinder(f"{root}/marker", radius=0.35, height=INTRUDER_HEIGHT, color=colour,
+                                      cast_shadow=False),
+            label=scene.add_label(f"{root}/label", f"intruder · {zone}", anchor="bottom-center",
+                                  font_screen_scale=1.0))
 
     def _render_goal(self, robot_id: str, nodes: _RobotNodes, goal: GoalTask | None) -> None:
         key = () if goal is None else (goal.task_id, goal.kind, goal.goal)
@@ -472,6 +520,12 @@ class WebMap:
         label = st.server.scene.add_label(f"{root}/label", hazard_label(inc), position=(x, y, 2.2),
                                           anchor="bottom-center", font_screen_scale=1.0)
         st.hazards[inc.incident_id] = _HazardNodes(disc, label, key)
+
+
+def _segments(points: tuple[tuple[float, float], ...], z: float = 0.1) -> np.ndarray:
+    """(N-1, 2, 3) line segments through planar points at height z (one dummy if N < 2)."""
+    pts = np.array([(x, y, z) for x, y in points], np.float32).reshape(-1, 3)
+    return np.stack([pts[:-1], pts[1:]], axis=1) if len(pts) >= 2 else np.zeros((1, 2, 3), np.float32)
 
 
 def hazard_radius(severity: float) -> float:

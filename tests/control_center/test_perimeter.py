@@ -130,3 +130,30 @@ def test_hysteresis_stops_swaps_for_small_gains():
     far = {r: planner.points[1 - planner.points.index(p)] for r, p in first.items()}
     moved = planner.plan((52.0, 33.0), far)
     assert moved == {r: far[r] for r in far}
+
+
+def test_the_map_gets_each_intruders_trail_and_predicted_path(tmp_path):
+    from control_center.goals import GoalBook
+    from control_center.intruders import HORIZON, PerimeterService
+    from control_center.store import AlertStore
+    from shared.keys import Keys
+    from shared.messages import IntruderSighting
+
+    keys = Keys()
+    with AlertStore(tmp_path / "c.db") as store:
+        service, book = PerimeterService(FACILITY, keys, store), GoalBook(store, "t")
+        assert service.views() == ()
+        for k in range(10):  # walking east at 1 m/s through the chemical store
+            service.on_sighting(keys.intruder("g1_0"), IntruderSighting(
+                robot_id="g1_0", alert_id="g1_0-1", zone="chemical_storage", stamp=100.0 + k,
+                position=(48.0 + k * 1.0, 32.0), velocity=(1.0, 0.0)))
+            service.step(100.0 + k, {}, book)
+        (view,) = service.views()
+        assert view.zone == "chemical_storage" and len(view.trail) == 10
+        assert [round(x) for x, _ in view.trail[-3:]] == [55, 56, 57]
+        assert len(view.predicted) == int(HORIZON)
+        xs = [x for x, _ in view.predicted]
+        assert xs == sorted(xs) and xs[0] == pytest.approx(58.0, abs=0.3) and xs[-1] == pytest.approx(62.0, abs=0.6)
+        assert all(y == pytest.approx(32.0, abs=0.1) for _, y in view.predicted)
+        service.step(100.0 + 9 + service.lost_after + 1, {}, book)  # lost: the perimeter and its view go
+        assert service.views() == ()

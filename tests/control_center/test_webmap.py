@@ -9,7 +9,7 @@ from dataclasses import replace
 import pytest
 
 from control_center.alerts import AlertsView, AlertView
-from control_center.snapshot import FleetSnapshot, RobotView
+from control_center.snapshot import FleetSnapshot, IntruderView, RobotView
 from control_center.store import IncidentRow
 from control_center.webmap import WebMap, goal_text
 from shared.facility import load_facility
@@ -77,3 +77,18 @@ def test_a_new_snapshot_waits_for_its_slot_not_a_whole_period(webmap):
     webmap.show(_view(None, 1.0))
     assert 0.9 < webmap._until_due(now + 1.0, now + 5.0) <= 1.0
     assert webmap._until_due(now - 1.0, now + 5.0) == 0.0
+
+
+def test_an_intruder_is_drawn_with_its_trail_and_predicted_path_and_goes_with_it(webmap, wait_until):
+    intruder = IntruderView("chemical_storage", trail=((48.0, 32.0), (49.0, 32.0), (50.0, 32.0)),
+                            predicted=((51.0, 32.0), (52.0, 32.0)))
+    webmap.show(replace(_view(None, 1.0), intruders=(intruder,)))
+    nodes = lambda: webmap._state.intruders.get("chemical_storage")  # noqa: E731
+    wait_until(lambda: nodes() is not None and nodes().key != (), what="the intruder's nodes")
+    n = nodes()
+    assert n.trail.visible and n.trail.points.shape == (2, 2, 3) and tuple(n.trail.points[-1, 1, :2]) == (50.0, 32.0)
+    assert n.predicted.visible and tuple(n.predicted.points[0, 0, :2]) == (50.0, 32.0)
+    assert tuple(n.predicted.points[-1, 1, :2]) == (52.0, 32.0)
+    assert tuple(n.marker.position[:2]) == (50.0, 32.0) and "chemical_storage" in n.label.text
+    webmap.show(_view(None, 2.0))
+    wait_until(lambda: nodes() is None, what="the intruder gone from the map")
