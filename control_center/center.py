@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING
 import zenoh
 
 from control_center.alerts import ESCALATE_AFTER, GROUP_DISTANCE, GROUP_WINDOW, AlertService, WebhookSender
+from control_center.cameras import CameraFeed
 from control_center.dispatch import DISPATCH_HOLD, Dispatcher
 from control_center.docking import DOCK_BELOW, DOCK_CRITICAL, UNDOCK_ABOVE, DockingService
 from control_center.goals import GoalBook
@@ -145,11 +146,14 @@ class ControlCenter:
             self.clock: Clock = (SyncClock(self.session, self.keys, CONTROL_CENTER) if config.sync
                                  else RealtimeClock(REALTIME_TICK))
             self.webmap: WebMap | None = None if config.headless else _open_webmap(self.facility, config)
+            self.camera: CameraFeed | None = None
             if self.webmap is not None:
                 self.webmap.on_acknowledge(lambda a, o, n: self.alerts.acknowledge(a, o, n, source="web"))
                 self.webmap.on_resolve(lambda i, o, n: self.alerts.resolve(i, o, n, source="web"))
                 self.webmap.watch_alerts(self.alerts.view)
                 self.alerts.on_change(self.webmap.alerts_changed)
+                camera = self.camera = CameraFeed(self.session, self.keys)
+                self.webmap.watch_camera(lambda: camera.latest, camera.watch)
         except BaseException:
             self.session.close()  # its declarations go with it
             self.store.close()
@@ -250,6 +254,8 @@ class ControlCenter:
         """Stop the web map, undeclare everything and close the session."""
         if self.webmap is not None:
             self.webmap.close()
+        if self.camera is not None:
+            self.camera.close()
         self.clock.close()
         self.dispatcher.close()
         self.perimeter.close()

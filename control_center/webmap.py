@@ -32,6 +32,7 @@ import numpy as np
 import viser
 
 from control_center.alerts import AckResult, AlertsView, AlertView
+from control_center.cameras import Thumbnail
 from control_center.floorplan import (
     CheckpointMarker,
     Rgb,
@@ -77,6 +78,8 @@ SCENE_AFTER_PANEL = 0.03
 websocket frames: viser's client applies a frame of GUI messages as it arrives, but one that
 also holds scene nodes only at its next 3D frame (hundreds of ms with software WebGL)."""
 GOAL_RADIUS = 0.45
+NO_CAMERA = "none"
+"""The camera choice that watches no robot."""
 INTRUDER_HEIGHT = 1.7
 PREDICTED_COLOUR: Rgb = (232, 190, 255)
 """An intruder's predicted path: a light shade of its trail's colour."""
@@ -104,6 +107,15 @@ class _HazardNodes:
     disc: viser.MeshHandle
     label: viser.LabelHandle
     key: tuple = ()
+
+
+@dataclass
+class _CameraPanel:
+    choice: viser.GuiDropdownHandle
+    image: viser.GuiImageHandle
+    caption: viser.GuiMarkdownHandle
+    source: Callable[[], Thumbnail | None] | None = None
+    shown: Thumbnail | None = None
 
 
 @dataclass
@@ -152,6 +164,7 @@ class _WebMapState:
     alert_rows: dict[str, _AlertRow] = field(default_factory=dict)
     hazards: dict[str, _HazardNodes] = field(default_factory=dict)
     intruders: dict[str, _IntruderNodes] = field(default_factory=dict)
+    camera: _CameraPanel | None = None
     alerts_source: Callable[[], AlertsView] | None = None
     alerts_dirty: bool = False
     shown_alerts: AlertsView | None = None
@@ -193,10 +206,16 @@ class WebMap:
             alerts_summary = server.gui.add_markdown("_No alerts._")
         with server.gui.add_folder("Incident timeline"):
             timeline = server.gui.add_markdown(TIMELINE_EMPTY)
+        with server.gui.add_folder("Robot camera", expand_by_default=False):
+            camera = _CameraPanel(
+                server.gui.add_dropdown("Robot", (NO_CAMERA,), initial_value=NO_CAMERA,
+                                        hint="watch one robot's camera (only then is it sent here)"),
+                server.gui.add_image(np.zeros((2, 2, 3), np.uint8), format="jpeg", visible=False),
+                server.gui.add_markdown(""))
         with server.gui.add_folder("Legend", expand_by_default=True):
             server.gui.add_html(legend_html(facility))
         self._state = _WebMapState(server, markers, status, summary, alerts_folder=alerts_folder,
-                                   alerts_summary=alerts_summary, timeline=timeline)
+                                   alerts_summary=alerts_summary, timeline=timeline, camera=camera)
         self._state.thread = threading.Thread(target=self._render_loop, name="webmap", daemon=True)
         self._state.thread.start()
 
@@ -221,6 +240,19 @@ class WebMap:
         """The alerts' view changed: show it now (thread-safe, returns at once)."""
         self._state.alerts_dirty = True
         self._state.wake.set()
+
+    def watch_camera(self, source: Callable[[], Thumbnail | None],
+                     on_select: Callable[[str | None], None]) -> None:
+        """Show `source()`'s thumbnail (from the render thread) and call `on_select(robot id or
+        None)` when an operator picks a robot's camera (shared by every open browser)."""
+        panel = self._state.camera
+        assert panel is not None
+        panel.source = source
+
+        @panel.choice.on_update
+        def _(_event: viser.GuiEvent) -> None:
+            value = panel.choice.value
+            on_select(None if value == NO_CAMERA else value)
 
     def on_acknowledge(self, callback: OperatorCallback) -> None:
         """Call `callback(alert_id, operator, note)` when an operator clicks Acknowledge."""
@@ -314,6 +346,27 @@ class WebMap:
         table = _status_markdown(snap)
         if st.status.content != table:
             st.status.content = table
+        if st.camera is not None:
+            self._render_camera(st.camera, snap)
+
+    def _render_camera(self, panel: _CameraPanel, snap: FleetSnapshot) -> None:
+        chosen = panel.choice.value
+        live = [v.state.robot_id for v in snap.robots]
+        # The robot watched stays a choice after it drops out, so the pick is not reset.
+        options = (NO_CAMERA, *live, *([chosen] if chosen != NO_CAMERA and chosen not in live else []))
+        if tuple(panel.choice.options) != options:
+            panel.choice.options = options
+        thumb = panel.source() if panel.source is not None else None
+        showing = chosen != NO_CAMERA and thumb is not None and thumb.robot_id == chosen
+        if showing and thumb is not panel.shown:
+            panel.image.image = thumb.rgb
+            panel.shown = thumb
+        if panel.image.visible != showing:
+            panel.image.visible = showing
+        caption = ("" if chosen == NO_CAMERA else f"{chosen} · frame at {_when(thumb.stamp)}" if showing
+                   else f"_Waiting for {chosen}'s camera..._")
+        if panel.caption.content != caption:
+            panel.caption.content = caption
 
     def _render_robot(self, view: RobotView) -> None:
         st, s = self._state, view.state

@@ -16,6 +16,7 @@ import pytest
 from shared.keys import Keys
 from shared.messages import CheckpointVisit
 from shared.transport import put
+from tests.support.frames import plain_rgbd
 
 pytestmark = pytest.mark.slow
 
@@ -92,3 +93,53 @@ def test_map_shows_the_plant_and_the_fleet(start_center, connect, make_robot, fr
 def page_has_table_row(text: str, robot_id: str, mode: str) -> bool:
     """True if one line of the page's text names both the robot and its mode."""
     return any(robot_id in line and mode in line for line in text.splitlines())
+
+
+def test_an_operator_watches_a_robots_camera_on_demand(start_center, connect, make_robot, free_port):
+    """The center takes in no video until an operator picks a robot in the map's camera panel;
+    then its thumbnail shows, and picking none ends the subscription."""
+    zenoh_port, ui_port = free_port(), free_port()
+    center = start_center("--mode", "peer", "--listen", f"tcp/127.0.0.1:{zenoh_port}", "--ui-port", str(ui_port))
+    url = center.wait_for_line("control center map:").split(": ", 1)[1].strip()
+    session, keys = connect(zenoh_port), Keys()
+    robot = make_robot(session, keys, "g1_0", (10.0, 4.5))
+    camera = session.declare_publisher(keys.sensor("g1_0", "rgbd"))
+    frame = plain_rgbd("g1_0", (40, 200, 40), size=(640, 480))
+    stop = threading.Event()
+
+    def publish() -> None:
+        while not stop.is_set():
+            robot.publish_state(time.time())
+            camera.put(frame)
+            stop.wait(0.1)
+
+    publisher = threading.Thread(target=publish, daemon=True)
+    publisher.start()
+    try:
+        with sync_api.sync_playwright() as pw:
+            browser = pw.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_ARGS)
+            try:
+                page = browser.new_page(viewport={"width": 1600, "height": 900})
+                page.goto(url, wait_until="load", timeout=30_000)
+                page.wait_for_function("() => document.body.innerText.includes('g1_0')", timeout=30_000)
+                assert not camera.matching_status.matching  # no video taken in yet
+                page.get_by_text("Robot camera", exact=True).click()  # the folder opens
+                choice = page.locator("xpath=//*[normalize-space(text())='Robot']/following::input[1]")
+                choice.click()
+                page.get_by_role("option", name="g1_0", exact=True).click()
+                page.wait_for_function("() => document.body.innerText.includes('g1_0 · frame at')", timeout=30_000)
+                widths = page.locator("img").evaluate_all("imgs => imgs.map(i => i.naturalWidth)")
+                assert 320 in widths, widths  # the thumbnail, scaled down from 640
+                assert camera.matching_status.matching
+                choice.click()
+                page.get_by_role("option", name="none", exact=True).click()
+                deadline = time.monotonic() + 15
+                while camera.matching_status.matching and time.monotonic() < deadline:
+                    time.sleep(0.1)
+                assert not camera.matching_status.matching  # the subscription is gone with the pick
+            finally:
+                browser.close()
+    finally:
+        stop.set()
+        publisher.join()
+    assert center.stop() == 0

@@ -1,0 +1,96 @@
+"""Camera thumbnails on demand, over real zenoh: no subscription until a robot is watched,
+thumbnails scaled down in RGB order, bad frames dropped, at most `max_rate` decoded."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from control_center.cameras import CameraFeed
+from shared.keys import Keys
+from shared.transport import TransportConfig, open_session
+from tests.support import procs
+from tests.support.frames import plain_rgbd
+
+KEYS = Keys()
+
+
+@pytest.fixture
+def link():
+    port = procs.free_port()
+    center = open_session(TransportConfig(mode="peer", listen=(f"tcp/127.0.0.1:{port}",)))
+    robot = open_session(TransportConfig(mode="peer", connect=(f"tcp/127.0.0.1:{port}",)))
+    yield center, robot
+    robot.close()
+    center.close()
+
+
+def _until(predicate, timeout: float = 10.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def _shown(publisher, payload: bytes, feed: CameraFeed) -> bool:
+    """Send `payload` until the feed has a thumbnail (the first puts may beat the subscription)."""
+    def sent_and_shown() -> bool:
+        publisher.put(payload)
+        return feed.latest is not None
+    return _until(sent_and_shown)
+
+
+def test_a_robots_camera_is_subscribed_only_while_watched(link):
+    center, robot = link
+    publisher = robot.declare_publisher(KEYS.sensor("g1_0", "rgbd"))
+    feed = CameraFeed(center, KEYS, width=320, max_rate=1e9)
+    try:
+        time.sleep(0.5)
+        assert not publisher.matching_status.matching  # nobody takes the video in
+        with pytest.raises(ValueError):
+            feed.watch("not an id!")
+        feed.watch("g1_0")
+        assert feed.robot == "g1_0" and _until(lambda: publisher.matching_status.matching)
+
+        assert _shown(publisher, plain_rgbd("g1_0", (0, 0, 255), stamp=7.5), feed)  # red, in OpenCV's BGR
+        thumb = feed.latest
+        assert thumb.robot_id == "g1_0" and thumb.stamp == 7.5 and thumb.rgb.shape == (240, 320, 3)
+        assert thumb.rgb[120, 160, 0] > 200 and thumb.rgb[120, 160, 2] < 50  # shown as RGB
+
+        feed.watch(None)
+        assert feed.latest is None and _until(lambda: not publisher.matching_status.matching)
+    finally:
+        feed.close()
+        publisher.undeclare()
+
+
+def test_bad_frames_are_dropped_and_the_rate_is_capped_before_decoding(link):
+    center, robot = link
+    publisher = robot.declare_publisher(KEYS.sensor("g1_0", "rgbd"))
+    feed = CameraFeed(center, KEYS, max_rate=1e9)
+    try:
+        feed.watch("g1_0")
+        assert _until(lambda: publisher.matching_status.matching)
+        publisher.put(plain_rgbd("g1_1", (0, 0, 255)))  # another robot's id on g1_0's key
+        publisher.put(plain_rgbd("g1_0", (0, 0, 255), jpeg=b"not a jpeg"))
+        publisher.put(b"\x93not msgpack")
+        assert _until(lambda: feed.drops.count == 3), feed.drops.count
+        assert feed.latest is None
+
+        slow = CameraFeed(center, KEYS, max_rate=1e-6)  # one frame, then none for 11 days
+        slow.watch("g1_0")
+        try:
+            assert _until(lambda: publisher.matching_status.matching)
+            assert _shown(publisher, plain_rgbd("g1_0", (255, 0, 0), stamp=1.0), slow)
+            for k in range(5):
+                publisher.put(plain_rgbd("g1_0", (0, 255, 0), stamp=2.0 + k))
+            assert _until(lambda: feed.latest is not None and feed.latest.stamp >= 6.0)  # they arrived
+            assert slow.latest.stamp == 1.0 and slow.drops.count == 0
+        finally:
+            slow.close()
+    finally:
+        feed.close()
+        publisher.undeclare()
