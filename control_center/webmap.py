@@ -37,6 +37,7 @@ from control_center.floorplan import (
     CheckpointMarker,
     Rgb,
     add_floor_plan,
+    hot_stretch,
     legend_html,
     yaw_to_wxyz,
 )
@@ -107,6 +108,13 @@ class _HazardNodes:
     disc: viser.MeshHandle
     label: viser.LabelHandle
     key: tuple = ()
+    pipe: viser.LineSegmentsHandle | None = None
+    """A hot spot's stretch of its pipe, drawn over the pipe."""
+
+    def remove(self) -> None:
+        for handle in (self.disc, self.label, self.pipe):
+            if handle is not None:
+                handle.remove()
 
 
 @dataclass
@@ -505,9 +513,7 @@ class WebMap:
         with st.server.atomic():
             live = {i.incident_id for i in view.incidents}
             for gone in sorted(set(st.hazards) - live):
-                nodes = st.hazards.pop(gone)
-                nodes.disc.remove()
-                nodes.label.remove()
+                st.hazards.pop(gone).remove()
             for inc in view.incidents:
                 self._render_hazard(inc)
 
@@ -562,8 +568,7 @@ class WebMap:
         if nodes is not None and nodes.key == key:
             return
         if nodes is not None:
-            nodes.disc.remove()
-            nodes.label.remove()
+            nodes.remove()
         x, y, _z = inc.position
         colour = HAZARD_COLOURS.get(inc.hazard, HAZARD_COLOURS["other"])
         root = f"/hazards/{inc.incident_id}"
@@ -572,7 +577,11 @@ class WebMap:
                                             cast_shadow=False)
         label = st.server.scene.add_label(f"{root}/label", hazard_label(inc), position=(x, y, 2.2),
                                           anchor="bottom-center", font_screen_scale=1.0)
-        st.hazards[inc.incident_id] = _HazardNodes(disc, label, key)
+        stretch = hot_stretch(self._facility, (x, y)) if inc.hazard == "thermal" else None
+        pipe = None if stretch is None or len(stretch) < 2 else st.server.scene.add_line_segments(
+            f"{root}/pipe", np.stack([stretch[:-1], stretch[1:]], axis=1).astype(np.float32), colour,
+            thickness=0.45)
+        st.hazards[inc.incident_id] = _HazardNodes(disc, label, key, pipe)
 
 
 def _segments(points: tuple[tuple[float, float], ...], z: float = 0.1) -> np.ndarray:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import time
 from dataclasses import replace
 
+import numpy as np
 import pytest
 
 from control_center.alerts import AlertsView, AlertView
@@ -92,3 +93,22 @@ def test_an_intruder_is_drawn_with_its_trail_and_predicted_path_and_goes_with_it
     assert tuple(n.marker.position[:2]) == (50.0, 32.0) and "chemical_storage" in n.label.text
     webmap.show(_view(None, 2.0))
     wait_until(lambda: nodes() is None, what="the intruder gone from the map")
+
+
+def test_a_hot_spot_lights_up_its_stretch_of_pipe(webmap, wait_until):
+    from control_center.floorplan import hot_stretch
+
+    facility = load_facility("default")
+    assert hot_stretch(facility, (-40.0, -40.0)) is None  # no pipe within reach
+    hot = IncidentRow(incident_id="inc-00002", hazard="thermal", status="open", position=(10.0, 27.9, 3.4),
+                      severity=0.6, priority=2, opened=1.0, last_alert=1.0, updated=1.0, acknowledged_by="",
+                      escalated_at=None)
+    fire = replace(hot, incident_id="inc-00003", hazard="fire", position=(20.0, 10.0, 0.5))
+    webmap.watch_alerts(lambda: AlertsView((), (hot, fire)))
+    wait_until(lambda: {"inc-00002", "inc-00003"} <= set(webmap._state.hazards), what="both hazard markers")
+    pipe = webmap._state.hazards["inc-00002"].pipe
+    assert pipe is not None and webmap._state.hazards["inc-00003"].pipe is None
+    pts = pipe.points.reshape(-1, 3)
+    # On pipe_thermal_oil (y = 28, 3.4 m up), 1.5 m either side of the hot spot.
+    assert np.allclose(pts[:, 1:], (28.0, 3.4)) and pts[:, 0].min() == pytest.approx(8.5)
+    assert pts[:, 0].max() == pytest.approx(11.5)
