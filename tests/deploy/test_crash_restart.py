@@ -1,10 +1,10 @@
-"""Crash and restart: an agent and the router SIGKILLed mid-patrol; the fleet recovers by itself.
+"""Crash and restart: an agent, the router and the control center SIGKILLed mid-patrol; the
+fleet recovers by itself.
 
 Each test runs a site of deploy/make_site.py on loopback (tests/deploy/local_site.py: the
 router with mutual TLS and access control, and the real programs as its clients, each with
-its own certificate and deploy/zenoh/client.json5). The control center's own crash (SIGKILL
-midway through 50 alerts, restart on the same database) is
-tests/control_center/test_alerts_crash.py.
+its own certificate and deploy/zenoh/client.json5). The control center's crash midway through
+a stream of 50 alerts, without a fleet, is also tests/control_center/test_alerts_crash.py.
 
 Slow: a fleet starts in 10-40 s on two cores.
 """
@@ -118,7 +118,18 @@ DOWN = 3.0
 
 def test_the_router_killed_and_restarted_the_fleet_reconnects_and_loses_no_alert(
         local_site: Callable[..., LocalSite]) -> None:
-    site = local_site("g1_0", "g1_1")
+    _kill_and_restart(local_site("g1_0", "g1_1"), "router")
+
+
+def test_the_control_center_killed_mid_patrol_comes_back_and_the_fleet_follows_it(
+        local_site: Callable[..., LocalSite]) -> None:
+    # Its database survives: the new process re-tasks the fleet and receipts the backlog.
+    _kill_and_restart(local_site("g1_0", "g1_1"), "center")
+
+
+def _kill_and_restart(site: LocalSite, victim: str) -> None:
+    """Two robots patrol while g1_1's AlertSender raises an alert every 0.5 s; `victim` (the
+    router or the control center) is SIGKILLed, stays dead DOWN s and is started again."""
     site.start_router()
     site.start_plant("--no-cameras", "--no-thermal")
     site.start_center()
@@ -135,22 +146,25 @@ def test_the_router_killed_and_restarted_the_fleet_reconnects_and_loses_no_alert
              "--status", str(status_file))
     source = site.procs.remove("alert_source")  # it exits once every alert is receipted
     try:
-        _crash_the_router(site, source, status_file)
+        _crash(site, source, status_file, victim)
     finally:
         stop(source)
 
 
-def _crash_the_router(site: LocalSite, source: subprocess.Popen, status_file: Path) -> None:
+def _crash(site: LocalSite, source: subprocess.Popen, status_file: Path, victim: str) -> None:
 
     def status() -> list[dict[str, Any]]:
         return [json.loads(line) for line in status_file.read_text().splitlines()] if status_file.exists() else []
 
     wait_until(lambda: any(s["raised"] >= 3 and s["pending"] == 0 for s in status()), 60.0,
                "the first alerts receipted", site.procs)
-    assert site.kill("router") == -signal.SIGKILL
+    assert site.kill(victim) == -signal.SIGKILL
     killed = time.monotonic()
     time.sleep(DOWN)  # the fault itself, not a measurement
-    site.start_router("router-again")
+    if victim == "router":
+        site.start_router("router-again")
+    else:
+        site.start_center("center-again")
     restarted = time.monotonic()
 
     wait_until(lambda: source.poll() is not None, 120.0, "every alert receipted", site.procs)
@@ -162,7 +176,7 @@ def _crash_the_router(site: LocalSite, source: subprocess.Popen, status_file: Pa
         wait_until(lambda r=robot: site.seen.patrolling(r, since=restarted), 120.0, f"{robot} patrolling again",
                    site.procs)
 
-    # No process restarted but the router: everyone reconnected on their own.
+    # No process restarted but the victim: everyone else carried on, or reconnected, on their own.
     assert all(rc is None for rc in site.procs.alive().values())
     stored = [a for a in stored_alerts(site.db, "g1_1") if a.startswith("g1_1-1")]
     assert sorted(stored) == [f"g1_1-{1001 + i}" for i in range(ALERTS)]  # each exactly once
@@ -170,9 +184,9 @@ def _crash_the_router(site: LocalSite, source: subprocess.Popen, status_file: Pa
     back = {r: round(min(s["t"] for s in site.seen.states(r, since=restarted)) - restarted, 2) for r in site.robots}
     mislabelled = {r: site.procs.log(r).read_text().count("dropped bad message") for r in site.robots}
     cleared = min(s["t"] for s in status() if s["t"] > restarted and s["pending"] == 0)
-    figures = {"router_down_s": DOWN, "alerts": ALERTS, "stored": len(stored), "max_pending": pending_while_down,
+    figures = {f"{victim}_down_s": DOWN, "alerts": ALERTS, "stored": len(stored), "max_pending": pending_while_down,
                "state_back_after_s": back, "backlog_cleared_after_s": round(cleared - restarted, 2),
                "all_receipted_after_s": round(done - restarted, 2),
                "mislabelled_dropped": mislabelled}
-    (site.root / "router_crash.json").write_text(json.dumps(figures))
-    print("router crash:", figures)
+    (site.root / f"{victim}_crash.json").write_text(json.dumps(figures))
+    print(f"{victim} crash:", figures)
