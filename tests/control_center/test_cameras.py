@@ -9,21 +9,9 @@ import pytest
 
 from control_center.cameras import CameraFeed
 from shared.keys import Keys
-from shared.transport import TransportConfig, open_session
-from tests.support import procs
 from tests.support.frames import plain_rgbd
 
 KEYS = Keys()
-
-
-@pytest.fixture
-def link():
-    port = procs.free_port()
-    center = open_session(TransportConfig(mode="peer", listen=(f"tcp/127.0.0.1:{port}",)))
-    robot = open_session(TransportConfig(mode="peer", connect=(f"tcp/127.0.0.1:{port}",)))
-    yield center, robot
-    robot.close()
-    center.close()
 
 
 def _until(predicate, timeout: float = 10.0) -> bool:
@@ -43,8 +31,8 @@ def _shown(publisher, payload: bytes, feed: CameraFeed) -> bool:
     return _until(sent_and_shown)
 
 
-def test_a_robots_camera_is_subscribed_only_while_watched(link):
-    center, robot = link
+def test_a_robots_camera_is_subscribed_only_while_watched(peer_link):
+    center, robot = peer_link
     publisher = robot.declare_publisher(KEYS.sensor("g1_0", "rgbd"))
     feed = CameraFeed(center, KEYS, width=320, max_rate=1e9)
     try:
@@ -67,8 +55,8 @@ def test_a_robots_camera_is_subscribed_only_while_watched(link):
         publisher.undeclare()
 
 
-def test_bad_frames_are_dropped_and_the_rate_is_capped_before_decoding(link):
-    center, robot = link
+def test_bad_frames_are_dropped_and_the_rate_is_capped_before_decoding(peer_link):
+    center, robot = peer_link
     publisher = robot.declare_publisher(KEYS.sensor("g1_0", "rgbd"))
     feed = CameraFeed(center, KEYS, max_rate=1e9)
     try:

@@ -5,24 +5,10 @@ from __future__ import annotations
 
 import time
 
-import pytest
-
 from control_center.alerts import AlertService
 from control_center.store import AlertStore
 from robot_agent.action.alerts import AlertSender
 from shared.keys import Keys
-from shared.transport import TransportConfig, open_session
-from tests.support import procs
-
-
-@pytest.fixture
-def link():
-    port = procs.free_port()
-    center = open_session(TransportConfig(mode="peer", listen=(f"tcp/127.0.0.1:{port}",)))
-    robot = open_session(TransportConfig(mode="peer", connect=(f"tcp/127.0.0.1:{port}",)))
-    yield center, robot
-    robot.close()
-    center.close()
 
 
 def _until(predicate, step, timeout: float = 15.0) -> bool:
@@ -35,8 +21,8 @@ def _until(predicate, step, timeout: float = 15.0) -> bool:
     return False
 
 
-def test_outbox_sequence_receipts_and_acks(link, tmp_path):
-    center_session, robot_session = link
+def test_outbox_sequence_receipts_and_acks(peer_link, tmp_path):
+    center_session, robot_session = peer_link
     keys, state = Keys(), tmp_path / "state"
     sender = AlertSender(robot_session, keys, "g1_0", state_dir=state)
     assert not state.exists()  # nothing on disk until an alert is raised
@@ -74,17 +60,17 @@ def test_outbox_sequence_receipts_and_acks(link, tmp_path):
     assert (state / "next_seq").read_text().strip() == "4"
 
 
-def test_other_robots_receipts_are_ignored(link, tmp_path):
-    _center, robot_session = link
+def test_other_robots_receipts_are_ignored(peer_link, tmp_path):
+    _center, robot_session = peer_link
     sender = AlertSender(robot_session, Keys(), "g1", state_dir=tmp_path)
     assert sender._own.match("g1-7") and not sender._own.match("g1-0-7") and not sender._own.match("g1_0-7")
     sender.close()
 
 
-def test_a_robot_decodes_only_its_own_receipts_and_acks(link, tmp_path):
+def test_a_robot_decodes_only_its_own_receipts_and_acks(peer_link, tmp_path):
     """The fleet's receipts are not every robot's to decode: with 20 robots in a storm that was
     most of an agent's CPU. Bad payloads show what reaches the decoder (each one is a drop)."""
-    center_session, robot_session = link
+    center_session, robot_session = peer_link
     keys = Keys()
     sender = AlertSender(robot_session, keys, "g1_1", state_dir=tmp_path)
     time.sleep(0.5)  # let the subscriptions reach the center's session
