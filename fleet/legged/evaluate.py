@@ -6,9 +6,12 @@ Writes DIR/results.json and DIR/results.md: per command (vx, vy, wz) the velocit
 RMSE (xy in m/s, yaw in rad/s, body frame, after `--settle` s) and falls; under pushes (0.2 s
 horizontal force at the pelvis, random direction, every 3 s, walking at 0.5 m/s) how many of
 `--push-runs` runs fell. Ours runs on the project's G1 (fleet/assets/g1.xml, no domain
-randomization). The peer, Unitree's pre-trained policy (motion.pt with its own g1.yaml
-observation), runs on Unitree's scene_12dof.xml from the reference folder; it is only measured,
-never shipped or learned from, and is skipped with a message if the folder or torch is absent.
+randomization, waist and arms PD-held) and, as `ours_on_unitree`, on Unitree's scene_12dof.xml
+(its 12 leg joints, arms fixed) through the same contract (observation, gains, 200 / 50 Hz).
+The peer, Unitree's pre-trained policy (motion.pt with its own g1.yaml observation, gains and
+500 / 50 Hz), runs on that same scene, stepped as its deploy_mujoco.py does; it is only
+measured, never shipped or learned from. Both runs on Unitree's scene are skipped with a
+message if the reference folder (or, for the peer, torch) is absent.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import argparse
 import json
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Protocol
 
 import mujoco
 import numpy as np
@@ -24,6 +28,8 @@ import numpy as np
 from fleet.legged.curriculum import CommandConfig
 from fleet.legged.env import EnvConfig, G1LeggedEnv, quat_rotate_inverse
 from fleet.legged.randomization import PushConfig, RandomizationConfig
+from shared import locomotion_policy as lp
+from shared.g1 import G1_DEFAULT_JOINT_POS
 from shared.locomotion_policy import MlpPolicy, projected_gravity
 
 REPO = Path(__file__).resolve().parents[2]
@@ -101,9 +107,66 @@ def evaluate_ours(policy_path: str | Path, cfg: EvalConfig) -> dict:
     return out
 
 
-# -- the peer (Unitree's policy, measured only) ----------------------------------------------------
-class _Peer:
-    """Unitree's deploy loop (unitree_rl_gym deploy_mujoco.py semantics) on scene_12dof.xml."""
+# -- Unitree's scene, with Unitree's policy (the peer) or ours -------------------------------------
+class _UnitreeScene:
+    """Unitree's scene_12dof.xml stepped as unitree_rl_gym's deploy_mujoco.py does: PD torques
+    every physics step, the controller's new targets every `decimation` steps."""
+
+    def __init__(self, reference: Path) -> None:
+        self.model = mujoco.MjModel.from_xml_path(str(reference / "unitree_g1" / "scene_12dof.xml"))
+        self.pelvis = self.model.body("pelvis").id
+        names = tuple(self.model.joint(i).name for i in range(1, self.model.njnt))
+        assert names == lp.ACTION_JOINT_NAMES, names  # the same 12 legs in the same order
+
+    def run(self, ctl: _Controller, command, cfg: EvalConfig, push: float | None,
+            rng: np.random.Generator) -> _Metrics:
+        m = self.model
+        m.opt.timestep = ctl.dt
+        d = mujoco.MjData(m)
+        d.qpos[7:19] = ctl.default
+        mujoco.mj_forward(m, d)
+        cmd = np.asarray(command, float)
+        ctl.reset()
+        target = ctl.default.copy()
+        met = _Metrics(1, cmd)
+        total = cfg.settle + cfg.duration
+        next_push, push_end, force = cfg.push_interval, -1.0, np.zeros(2)
+        for k in range(int(round(total / ctl.dt))):
+            t = k * ctl.dt
+            if push is not None and t >= next_push:
+                a = rng.uniform(0, 2 * np.pi)
+                force, push_end, next_push = push * np.array([np.cos(a), np.sin(a)]), t + cfg.push_duration, \
+                    next_push + cfg.push_interval
+            d.xfrc_applied[self.pelvis, :2] = force if t < push_end else 0.0
+            d.ctrl[:] = (target - d.qpos[7:19]) * ctl.kp - d.qvel[6:18] * ctl.kd
+            mujoco.mj_step(m, d)
+            if (k + 1) % ctl.decimation == 0:
+                quat = d.qpos[3:7]
+                target = ctl.act(d, (k + 1) * ctl.dt, cmd)
+                lin_b = quat_rotate_inverse(quat[None], d.qvel[None, 0:3])
+                met.fallen |= _fell(d.qpos[2:3], projected_gravity(quat)[None, 2])
+                met.add(lin_b, d.qvel[None, 3:6], measuring=(k + 1) * ctl.dt > cfg.settle)
+                if met.fallen[0]:
+                    break
+        return met
+
+
+class _Controller(Protocol):
+    dt: float
+    decimation: int
+    kp: np.ndarray
+    kd: np.ndarray
+    default: np.ndarray
+    """(12,) leg targets at rest, rad."""
+
+    def reset(self) -> None: ...
+
+    def act(self, d: mujoco.MjData, t: float, cmd: np.ndarray) -> np.ndarray:
+        """New (12,) leg targets from the state in `d` at time `t` (s) under command `cmd`."""
+
+
+class _PeerController:
+    """Unitree's policy (motion.pt) with its own g1.yaml observation, gains and rates."""
 
     def __init__(self, reference: Path) -> None:
         import torch
@@ -113,73 +176,92 @@ class _Peer:
         c = yaml.safe_load((reference / "unitree_rl_gym_policy" / "g1.yaml").read_text())
         self.c = c
         self.policy = torch.jit.load(str(reference / "unitree_rl_gym_policy" / "motion.pt"), map_location="cpu")
-        self.model = mujoco.MjModel.from_xml_path(str(reference / "unitree_g1" / "scene_12dof.xml"))
-        self.model.opt.timestep = c["simulation_dt"]
+        self.dt, self.decimation = c["simulation_dt"], c["control_decimation"]
         self.kp, self.kd = np.asarray(c["kps"], float), np.asarray(c["kds"], float)
         self.default = np.asarray(c["default_angles"], float)
-        self.pelvis = self.model.body("pelvis").id
+        self.reset()
 
-    def run(self, command, cfg: EvalConfig, push: float | None, rng: np.random.Generator) -> _Metrics:
-        c, m = self.c, self.model
-        d = mujoco.MjData(m)
-        d.qpos[7:19] = self.default
-        mujoco.mj_forward(m, d)
-        dt, dec = c["simulation_dt"], c["control_decimation"]
-        cmd = np.asarray(command, float)
-        action, target = np.zeros(12), self.default.copy()
-        met = _Metrics(1, cmd)
-        total = cfg.settle + cfg.duration
-        next_push, push_end, force = cfg.push_interval, -1.0, np.zeros(2)
-        for k in range(int(round(total / dt))):
-            t = k * dt
-            if push is not None and t >= next_push:
-                a = rng.uniform(0, 2 * np.pi)
-                force, push_end, next_push = push * np.array([np.cos(a), np.sin(a)]), t + cfg.push_duration, \
-                    next_push + cfg.push_interval
-            d.xfrc_applied[self.pelvis, :2] = force if t < push_end else 0.0
-            d.ctrl[:] = (target - d.qpos[7:19]) * self.kp - d.qvel[6:18] * self.kd
-            mujoco.mj_step(m, d)
-            if (k + 1) % dec == 0:
-                quat = d.qpos[3:7]
-                phase = ((k + 1) * dt) % 0.8 / 0.8
-                obs = np.concatenate([d.qvel[3:6] * c["ang_vel_scale"], projected_gravity(quat),
-                                      cmd * np.asarray(c["cmd_scale"]), (d.qpos[7:19] - self.default) * c["dof_pos_scale"],
-                                      d.qvel[6:18] * c["dof_vel_scale"], action,
-                                      [np.sin(2 * np.pi * phase), np.cos(2 * np.pi * phase)]]).astype(np.float32)
-                with self.torch.inference_mode():
-                    action = self.policy(self.torch.from_numpy(obs)[None])[0].numpy().astype(float)
-                target = action * c["action_scale"] + self.default
-                lin_b = quat_rotate_inverse(quat[None], d.qvel[None, 0:3])
-                met.fallen |= _fell(d.qpos[2:3], projected_gravity(quat)[None, 2])
-                met.add(lin_b, d.qvel[None, 3:6], measuring=(k + 1) * dt > cfg.settle)
-                if met.fallen[0]:
-                    break
-        return met
+    def reset(self) -> None:
+        self.action = np.zeros(12)
+
+    def act(self, d: mujoco.MjData, t: float, cmd: np.ndarray) -> np.ndarray:
+        c, phase = self.c, t % 0.8 / 0.8
+        obs = np.concatenate([d.qvel[3:6] * c["ang_vel_scale"], projected_gravity(d.qpos[3:7]),
+                              cmd * np.asarray(c["cmd_scale"]), (d.qpos[7:19] - self.default) * c["dof_pos_scale"],
+                              d.qvel[6:18] * c["dof_vel_scale"], self.action,
+                              [np.sin(2 * np.pi * phase), np.cos(2 * np.pi * phase)]]).astype(np.float32)
+        with self.torch.inference_mode():
+            self.action = self.policy(self.torch.from_numpy(obs)[None])[0].numpy().astype(float)
+        return self.action * c["action_scale"] + self.default
 
 
-def evaluate_peer(reference: Path, cfg: EvalConfig) -> dict:
-    missing = [p for p in ("unitree_g1/scene_12dof.xml", "unitree_rl_gym_policy/motion.pt",
-                           "unitree_rl_gym_policy/g1.yaml") if not (reference / p).exists()]
-    if missing:
-        return {"skipped": f"reference folder {reference} lacks {', '.join(missing)}"}
-    try:
-        peer = _Peer(reference)
-    except ImportError as exc:
-        return {"skipped": f"the peer needs torch to load motion.pt ({exc})"}
+class _OurController:
+    """Our exported policy through the shared contract (observation, PD gains, 200 / 50 Hz)."""
+
+    def __init__(self, policy: MlpPolicy) -> None:
+        self.policy = policy
+        self.dt, self.decimation = lp.PHYSICS_DT, lp.DECIMATION
+        legs = list(lp.ACTION_JOINT_INDICES)
+        self.legs = legs
+        self.kp, self.kd = np.asarray(lp.KP)[legs], np.asarray(lp.KD)[legs]
+        self.q0 = np.asarray(G1_DEFAULT_JOINT_POS, float)
+        self.default = self.q0[legs]
+        self.reset()
+
+    def reset(self) -> None:
+        self.last, self.prev = np.zeros(lp.NUM_ACTIONS), np.zeros(lp.NUM_ACTIONS)
+
+    def act(self, d: mujoco.MjData, t: float, cmd: np.ndarray) -> np.ndarray:
+        q, qd = self.q0.copy(), np.zeros_like(self.q0)  # the scene has no waist or arm joints
+        q[self.legs], qd[self.legs] = d.qpos[7:19], d.qvel[6:18]
+        obs = lp.build_observation(cmd, d.qvel[3:6], projected_gravity(d.qpos[3:7]), q, qd, self.last, self.prev,
+                                   lp.gait_phase(t))
+        action = np.clip(self.policy(obs[None])[0].astype(float), -lp.ACTION_CLIP, lp.ACTION_CLIP)
+        self.prev, self.last = self.last, action
+        return lp.action_to_targets(action[None])[0][self.legs]
+
+
+def _on_unitree_scene(ctl: _Controller, scene: _UnitreeScene, cfg: EvalConfig, policy: str) -> dict:
     rng = np.random.default_rng(cfg.seed)
-    out = {"policy": "unitree_rl_gym motion.pt (peer, measured only)", "model": "unitree_g1/scene_12dof.xml",
-           "commands": [], "pushes": []}
+    out: dict = {"policy": policy, "model": "unitree_g1/scene_12dof.xml", "commands": [], "pushes": []}
     for c in cfg.commands:
-        out["commands"].append({"command": list(c)} | peer.run(c, cfg, None, rng).result())
+        out["commands"].append({"command": list(c)} | scene.run(ctl, c, cfg, None, rng).result())
     for f in cfg.push_forces:
-        fell = sum(peer.run(cfg.push_command, cfg, f, rng).fallen[0] for _ in range(cfg.push_runs))
+        fell = sum(scene.run(ctl, cfg.push_command, cfg, f, rng).fallen[0] for _ in range(cfg.push_runs))
         out["pushes"].append({"force_n": f, "runs": cfg.push_runs, "fell": int(fell)})
     return out
 
 
+def _reference_missing(reference: Path, *files: str) -> dict | None:
+    missing = [p for p in files if not (reference / p).exists()]
+    return {"skipped": f"reference folder {reference} lacks {', '.join(missing)}"} if missing else None
+
+
+def evaluate_peer(reference: Path, cfg: EvalConfig) -> dict:
+    """Unitree's policy on Unitree's scene (measured only, never shipped or learned from)."""
+    skipped = _reference_missing(reference, "unitree_g1/scene_12dof.xml", "unitree_rl_gym_policy/motion.pt",
+                                 "unitree_rl_gym_policy/g1.yaml")
+    if skipped:
+        return skipped
+    try:
+        ctl = _PeerController(reference)
+    except ImportError as exc:
+        return {"skipped": f"the peer needs torch to load motion.pt ({exc})"}
+    return _on_unitree_scene(ctl, _UnitreeScene(reference), cfg, "unitree_rl_gym motion.pt (peer, measured only)")
+
+
+def evaluate_ours_on_unitree(policy_path: str | Path, reference: Path, cfg: EvalConfig) -> dict:
+    """Our policy on Unitree's scene_12dof.xml: its 12 legs, its arms fixed to the pelvis."""
+    skipped = _reference_missing(reference, "unitree_g1/scene_12dof.xml")
+    if skipped:
+        return skipped
+    return _on_unitree_scene(_OurController(MlpPolicy.load(policy_path)), _UnitreeScene(reference), cfg,
+                             str(policy_path))
+
+
 def markdown(results: dict) -> str:
     lines = []
-    for who in ("ours", "peer"):
+    for who in ("ours", "ours_on_unitree", "peer"):
         r = results.get(who, {})
         if "skipped" in r or not r:
             lines.append(f"## {who}\n\nskipped: {r.get('skipped', 'not run')}\n")
@@ -204,9 +286,14 @@ def evaluate(policy: str | Path, out: str | Path, cfg: EvalConfig, reference: Pa
     out.mkdir(parents=True, exist_ok=True)
     results = {"config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in cfg.__dict__.items()},
                "ours": evaluate_ours(policy, cfg)}
-    results["peer"] = evaluate_peer(reference, cfg) if reference is not None else {"skipped": "--no-peer"}
-    if "skipped" in results["peer"]:
-        print(f"peer skipped: {results['peer']['skipped']}")
+    if reference is None:
+        results["ours_on_unitree"] = results["peer"] = {"skipped": "--no-peer"}
+    else:
+        results["ours_on_unitree"] = evaluate_ours_on_unitree(policy, reference, cfg)
+        results["peer"] = evaluate_peer(reference, cfg)
+    for who in ("ours_on_unitree", "peer"):
+        if "skipped" in results[who]:
+            print(f"{who} skipped: {results[who]['skipped']}")
     (out / "results.json").write_text(json.dumps(results, indent=1))
     (out / "results.md").write_text(markdown(results))
     return results

@@ -62,6 +62,22 @@ def test_tiny_evaluation_writes_results(tmp_path: Path) -> None:
     assert "| (0.5, 0, 0) |" in (tmp_path / "eval" / "results.md").read_text()
     if "skipped" not in data["peer"]:
         assert data["peer"]["commands"][0]["falls"] == 0  # Unitree's policy walks at 0.5 m/s
+        assert data["ours_on_unitree"]["model"] == "unitree_g1/scene_12dof.xml"
+        assert np.isfinite(data["ours_on_unitree"]["commands"][0]["xy_rmse"])
+        assert "## ours_on_unitree" in (tmp_path / "eval" / "results.md").read_text()
+
+
+def test_our_policy_walks_on_unitrees_model_through_the_contract() -> None:
+    """The default policy on Unitree's own scene_12dof.xml (its joints, masses and feet): it
+    walks forward without falling, which a wrong joint map or gain would not."""
+    from fleet.legged.evaluate import evaluate_ours_on_unitree
+    from robot_agent.action.policy_locomotion import DEFAULT_POLICY
+
+    if not (DEFAULT_REFERENCE / "unitree_g1" / "scene_12dof.xml").exists():
+        pytest.skip(f"no Unitree reference at {DEFAULT_REFERENCE}")
+    cfg = EvalConfig(commands=((0.5, 0.0, 0.0),), duration=4.0, settle=1.0, push_forces=())
+    (c,) = evaluate_ours_on_unitree(DEFAULT_POLICY, DEFAULT_REFERENCE, cfg)["commands"]
+    assert c["falls"] == 0 and c["xy_rmse"] < 0.45, c  # measured 0.35 over 4 s; standing still gives 0.5
 
 
 def test_evaluation_skips_a_missing_peer(tmp_path: Path) -> None:
