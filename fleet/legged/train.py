@@ -29,6 +29,7 @@ from tqdm import tqdm
 from fleet.legged.env import UPPER_BODIES, EnvConfig, G1LeggedEnv
 from fleet.legged.export import export_actor
 from fleet.legged.rewards import DEFAULT_SCALES
+from fleet.legged.symmetry import augment
 
 
 @dataclass(frozen=True)
@@ -55,6 +56,8 @@ class TrainConfig:
     hidden_dims: tuple[int, ...] = (512, 256, 128)
     reward_scales: tuple[tuple[str, float], ...] = ()
     """(term, scale) pairs that replace the env's defaults (rewards.DEFAULT_SCALES)."""
+    symmetry: bool = False
+    """Train on every mini-batch and its left-right mirror image (fleet/legged/symmetry.py)."""
     env: EnvConfig | None = None
     """Overrides the env config (num_envs and episode length are still taken from above)."""
     extra: dict = field(default_factory=dict)
@@ -77,7 +80,9 @@ class TrainConfig:
             "algorithm": {"class_name": "PPO", "num_learning_epochs": 5, "num_mini_batches": 4,
                           "clip_param": 0.2, "gamma": 0.99, "lam": 0.95, "value_loss_coef": 1.0,
                           "entropy_coef": 0.01, "learning_rate": self.learning_rate, "max_grad_norm": 1.0,
-                          "schedule": "adaptive", "desired_kl": 0.01},
+                          "schedule": "adaptive", "desired_kl": 0.01,
+                          "symmetry_cfg": {"data_augmentation_func": augment, "use_data_augmentation": True}
+                          if self.symmetry else None},
             "actor": mlp | {"distribution_cfg": {"class_name": "GaussianDistribution", "init_std": 0.8}},
             "critic": dict(mlp),
             "check_for_nan": True,
@@ -262,12 +267,14 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--max-wall-s", type=float, default=None, help="stop early after this long")
     p.add_argument("--reward-scale", type=reward_scale, action="append", default=[], metavar="TERM=SCALE",
                    help="replace one reward term's scale (repeatable)")
+    p.add_argument("--symmetry", action="store_true", help="augment every batch with its left-right mirror")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
     cfg = TrainConfig(num_envs=a.num_envs, iterations=a.iterations, seed=a.seed, device=a.device,
                       horizon=a.horizon, log_dir=a.log_dir, resume=a.resume, save_interval=a.save_interval,
                       episode_length_s=a.episode_length, num_threads=a.num_threads,
-                      upper_body=a.upper_body, max_wall_s=a.max_wall_s, reward_scales=tuple(a.reward_scale))
+                      upper_body=a.upper_body, max_wall_s=a.max_wall_s, reward_scales=tuple(a.reward_scale),
+                      symmetry=a.symmetry)
     out = train(cfg, progress=not a.no_progress)
     print(json.dumps({k: v for k, v in out.items() if k != "final"}, indent=1))
     print("final:", json.dumps({k: round(v, 4) for k, v in out["final"].items()}))

@@ -98,3 +98,14 @@ def test_a_reward_scale_flag_replaces_one_term_and_bad_ones_are_refused() -> Non
     for bad in ("track_ang_vel_z", "no_such_term=1", "track_ang_vel_z=fast", "track_ang_vel_z=inf"):
         with pytest.raises(argparse.ArgumentTypeError):
             reward_scale(bad)
+
+
+def test_a_symmetric_run_trains_on_each_batch_and_its_mirror(tmp_path: Path) -> None:
+    pytest.importorskip("rsl_rl")
+    from fleet.legged.train import TrainConfig, make_runner, train
+
+    cfg = TrainConfig(num_envs=4, iterations=1, horizon=4, log_dir=str(tmp_path), episode_length_s=1.0,
+                      hidden_dims=(32, 32), symmetry=True)
+    runner, _ = make_runner(cfg)
+    assert runner.alg.symmetry is not None and runner.alg.symmetry.use_data_augmentation
+    assert train(cfg, progress=False)["final"]["iteration"] == 1
