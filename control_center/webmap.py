@@ -260,6 +260,9 @@ class WebMap:
         @panel.choice.on_update
         def _(_event: viser.GuiEvent) -> None:
             value = panel.choice.value
+            if value not in panel.choice.options:  # a browser may send anything
+                log.warning("camera choice %r is no robot on the map: ignored", value)
+                return
             on_select(None if value == NO_CAMERA else value)
 
     def on_acknowledge(self, callback: OperatorCallback) -> None:
