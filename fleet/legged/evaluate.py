@@ -2,7 +2,7 @@
 
     python -m fleet.legged.evaluate --policy runs/legged/policy.npz --out DIR
 
-Writes DIR/results.json and DIR/results.md: per command (vx, vy, wz) the velocity tracking
+Writes DIR/results.json, DIR/results.md and DIR/results.png (bars): per command (vx, vy, wz) the velocity tracking
 RMSE (xy in m/s, yaw in rad/s, body frame, after `--settle` s) and falls; under pushes (0.2 s
 horizontal force at the pelvis, random direction, every 3 s, walking at 0.5 m/s) how many of
 `--push-runs` runs fell. Ours runs on the project's G1 (fleet/assets/g1.xml, no domain
@@ -36,6 +36,8 @@ REPO = Path(__file__).resolve().parents[2]
 DEFAULT_REFERENCE = REPO.parent / "shared" / "reference"
 COMMANDS = ((0.5, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.3, 0.0), (0.0, 0.0, 0.5), (0.0, 0.0, 0.0))
 PUSH_FORCES = (50.0, 100.0, 150.0)
+RUNS = ("ours", "ours_on_unitree", "peer")
+"""The results' runs: our policy on our G1, on Unitree's scene, and Unitree's policy there."""
 
 
 @dataclass(frozen=True)
@@ -261,7 +263,7 @@ def evaluate_ours_on_unitree(policy_path: str | Path, reference: Path, cfg: Eval
 
 def markdown(results: dict) -> str:
     lines = []
-    for who in ("ours", "ours_on_unitree", "peer"):
+    for who in RUNS:
         r = results.get(who, {})
         if "skipped" in r or not r:
             lines.append(f"## {who}\n\nskipped: {r.get('skipped', 'not run')}\n")
@@ -281,6 +283,38 @@ def markdown(results: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def plot(results: dict, path: str | Path) -> None:
+    """Bars per command (xy and yaw RMSE) and per push force (falls), one colour per run."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = [(who, r) for who, r in results.items() if who in RUNS and r and "skipped" not in r]
+    fig, ax = plt.subplots(1, 3, figsize=(16, 4.5))
+    width = 0.8 / max(len(runs), 1)
+    for k, (who, r) in enumerate(runs):
+        x = np.arange(len(r["commands"])) + k * width
+        label = f"{who} ({Path(r['model']).name})"
+        ax[0].bar(x, [c["xy_rmse"] for c in r["commands"]], width, label=label)
+        ax[1].bar(x, [c["yaw_rmse"] for c in r["commands"]], width, label=label)
+        ax[2].bar(np.arange(len(r["pushes"])) + k * width, [p["fell"] for p in r["pushes"]], width, label=label)
+    for a, title in zip(ax[:2], ("xy velocity RMSE (m/s)", "yaw rate RMSE (rad/s)")):
+        a.set_title(title)
+        if runs:
+            a.set_xticks(np.arange(len(runs[0][1]["commands"])) + 0.4 - width / 2,
+                         [str(tuple(c["command"])) for c in runs[0][1]["commands"]], fontsize=8)
+    ax[0].axhline(0.07, color="k", lw=0.8, ls="--", label="goal 0.07 m/s")
+    ax[2].set_title(f"falls in {results['config']['push_runs']} runs")
+    if runs and runs[0][1]["pushes"]:
+        ax[2].set_xticks(np.arange(len(runs[0][1]["pushes"])) + 0.4 - width / 2,
+                         [f"{p['force_n']:g} N" for p in runs[0][1]["pushes"]])
+    ax[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
 def evaluate(policy: str | Path, out: str | Path, cfg: EvalConfig, reference: Path | None = DEFAULT_REFERENCE) -> dict:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -296,6 +330,7 @@ def evaluate(policy: str | Path, out: str | Path, cfg: EvalConfig, reference: Pa
             print(f"{who} skipped: {results[who]['skipped']}")
     (out / "results.json").write_text(json.dumps(results, indent=1))
     (out / "results.md").write_text(markdown(results))
+    plot(results, out / "results.png")
     return results
 
 

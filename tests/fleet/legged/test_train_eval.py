@@ -60,6 +60,7 @@ def test_tiny_evaluation_writes_results(tmp_path: Path) -> None:
     assert c["command"] == [0.5, 0.0, 0.0] and np.isfinite(c["xy_rmse"]) and c["falls"] in (0, 1)
     assert data["ours"]["pushes"][0]["force_n"] == 50.0
     assert "| (0.5, 0, 0) |" in (tmp_path / "eval" / "results.md").read_text()
+    assert (tmp_path / "eval" / "results.png").stat().st_size > 5_000
     if "skipped" not in data["peer"]:
         assert data["peer"]["commands"][0]["falls"] == 0  # Unitree's policy walks at 0.5 m/s
         assert data["ours_on_unitree"]["model"] == "unitree_g1/scene_12dof.xml"
