@@ -69,19 +69,22 @@ def test_other_robots_receipts_are_ignored(peer_link, tmp_path):
 
 def test_a_robot_decodes_only_its_own_receipts_and_acks(peer_link, tmp_path):
     """The fleet's receipts are not every robot's to decode: with 20 robots in a storm that was
-    most of an agent's CPU. Bad payloads show what reaches the decoder (each one is a drop)."""
+    most of an agent's CPU. Its subscriptions match its own alerts' keys and no other robot's;
+    bad payloads on its own keys show they reach the decoder (each one is a drop)."""
     center_session, robot_session = peer_link
     keys = Keys()
     sender = AlertSender(robot_session, keys, "g1_1", state_dir=tmp_path)
-    time.sleep(0.5)  # let the subscriptions reach the center's session
+    own = [center_session.declare_publisher(k) for k in (keys.alert_receipt("g1_1-1"), keys.alert_ack("g1_1-1"))]
+    others = [center_session.declare_publisher(build(other)) for other in ("g1_11-1", "g1_0-1", "g1-1")
+              for build in (keys.alert_receipt, keys.alert_ack)]
     try:
-        for other in ("g1_11-1", "g1_0-1", "g1-1"):
-            center_session.put(keys.alert_receipt(other), b"not msgpack")
-            center_session.put(keys.alert_ack(other), b"not msgpack")
-        center_session.put(keys.alert_receipt("g1_1-1"), b"not msgpack")
-        center_session.put(keys.alert_ack("g1_1-1"), b"not msgpack")
+        assert _until(lambda: all(p.matching_status.matching for p in own), lambda: None), "never subscribed"
+        assert not any(p.matching_status.matching for p in others)
+        for p in others + own:
+            p.put(b"not msgpack")
         assert _until(lambda: sender.drops.count >= 2, lambda: None), "its own keys never arrived"
-        time.sleep(0.3)
         assert sender.drops.count == 2
     finally:
+        for p in own + others:
+            p.undeclare()
         sender.close()
