@@ -76,13 +76,14 @@ class CameraFeed:
         with self._lock:
             if robot_id == self._robot:
                 return
-            if self._subscriber is not None:
-                self._subscriber.undeclare()
-                self._subscriber = None
+            old, self._subscriber = self._subscriber, None
             self._robot, self.latest, self._decoded_at = robot_id, None, -float("inf")
             if robot_id is not None:
                 self._subscriber = self.session.declare_subscriber(
                     self.keys.sensor(robot_id, "rgbd"), lambda sample: self._on_frame(robot_id, sample))
+        if old is not None:
+            # Outside the lock: a frame callback in flight takes the lock to store its thumbnail.
+            old.undeclare()
 
     def _on_frame(self, robot_id: str, sample: zenoh.Sample) -> None:
         now = time.monotonic()
