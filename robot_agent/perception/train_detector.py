@@ -397,7 +397,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     sidecar = {
         "command": shlex.join(["python", "-m", "robot_agent.perception.train_detector", *(argv if argv is not None else sys.argv[1:])]),
         "seed": args.seed, "epochs": args.epochs, "batch_size": args.batch_size, "lr": args.lr,
-        "width": args.width, "threads": args.threads, "parameters": sum(t.numel() for t in net.parameters()),
+        "width": net.head.in_channels, "threads": args.threads, "parameters": sum(t.numel() for t in net.parameters()),
         "init": str(args.init) if args.init else None, "hard_negatives": args.hard_negatives,
         "smoke_weight": args.smoke_weight, "small_smoke": args.small_smoke,
         "small_smoke_px": args.small_smoke_px, "pos_weight": [round(float(v), 4) for v in pos_weight],

@@ -142,6 +142,7 @@ def test_fine_tuning_on_two_sets_with_hard_negatives(rendered: Dataset, tmp_path
                                 "--hard-negatives", "3"]) == 0
     sidecar = json.loads(out.with_suffix(".json").read_text())
     assert sidecar["data_samples"] == 2 * len(rendered) and sidecar["hard_negatives"] == 3
+    assert sidecar["width"] == 4  # the --init model's, not the --width default
     assert FireSmokeDetector(out).probabilities(rendered.arrays["rgb"][0]).shape == (4, 120, 160)
     with pytest.raises(SystemExit):
         train_detector.main(["--data", str(rendered.root), "--out", str(out), "--hard-negatives", "3"])
