@@ -3,7 +3,9 @@
 At each checkpoint the robot looks with its thermal camera. The first look at a view stores
 it as that view's baseline (the baseline patrol, L3). Later looks profile every pipe in view
 along its axis and compare with the baseline's profile of the same stretch by arc length
-(`thermal.profile_against`), so the robot need not stand where it stood then. A peak
+(`thermal.profile_against`), so the robot need not stand where it stood then; baseline
+samples over 30 degC under the pipe's nominal temperature read something else (a pipe beside
+it, the wall) and are no reference. A peak
 dT > tau_warning (15 degC) is a hot spot: its trend (dT/dt, time to T_limit) is tracked per
 position, the nearest valve or pump is named as the root cause, and one alert goes out per
 hot spot (again only if it cooled below the threshold and came back).
@@ -25,6 +27,8 @@ from robot_agent.understanding.trend import HotSpotTracker
 from shared.facility import Facility
 from shared.messages import ThermalFrame
 
+REFERENCE_BELOW_NOMINAL_C = 30.0
+"""A baseline sample this far under its pipe's nominal temperature did not see the pipe."""
 CRITICAL_RISE_C = 60.0
 """T_limit = the pipe's nominal temperature plus this (the paper's case peaks 60.8 degC over 65 degC)."""
 
@@ -54,7 +58,8 @@ class ThermalWatch:
             now_profile = pipe_profile(frame, pipe, temp_c=img)
             if not now_profile.visible:
                 continue
-            delta = profile_against(now_profile, pipe_profile(base_frame, pipe, temp_c=base.temp_c))
+            delta = profile_against(now_profile, pipe_profile(base_frame, pipe, temp_c=base.temp_c),
+                                    min_reference_c=pipe.nominal_temp - REFERENCE_BELOW_NOMINAL_C)
             if not delta.visible:
                 continue
             peak = delta.peak_position

@@ -263,22 +263,28 @@ def _peak(s: npt.NDArray[np.float64], vals: npt.NDArray[np.float32], smooth: int
 
 
 def profile_against(current: PipeProfile, baseline: PipeProfile, max_gap_m: float = 0.15,
-                    smooth: int = 5) -> PipeProfile:
+                    smooth: int = 5, min_reference_c: float = -math.inf) -> PipeProfile:
     """dT along the pipe by arc length: `current` minus `baseline` read at the same s.
 
     Unlike a pixel difference this does not need the robot back at the baseline's exact
     pose: both profiles are placed on the pipe by their own camera poses, so a view a few
     centimetres or degrees off compares the same stretch of pipe. Samples farther than
     `max_gap_m` from any baseline sample are dropped (that stretch was not in the baseline's
-    view). The peak is found as `pipe_profile` finds it.
+    view). Baseline samples colder than `min_reference_c` are no reference either: they
+    read something other than the pipe (a neighbour a few pixels off, the wall behind it).
+    The peak is found as `pipe_profile` finds it.
     """
     if current.pipe_id != baseline.pipe_id:
         raise ValueError(f"profiles of different pipes: {current.pipe_id} and {baseline.pipe_id}")
     if not (current.visible and baseline.visible):
         return PipeProfile(current.pipe_id, current.s[:0], current.points[:0], current.uv[:0],
                            current.temperature[:0], current.temperature[:0], -1)
-    order = np.argsort(baseline.s)
-    bs, bt = baseline.s[order], baseline.temperature[order]
+    plausible = baseline.temperature >= min_reference_c
+    order = np.argsort(baseline.s[plausible])
+    bs, bt = baseline.s[plausible][order], baseline.temperature[plausible][order]
+    if not len(bs):
+        return PipeProfile(current.pipe_id, current.s[:0], current.points[:0], current.uv[:0],
+                           current.temperature[:0], current.temperature[:0], -1)
     near = np.abs(current.s[:, None] - bs[None, :]).min(axis=1) <= max_gap_m
     s = current.s[near]
     delta = (current.temperature[near] - np.interp(s, bs, bt)).astype(np.float32)

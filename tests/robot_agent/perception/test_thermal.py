@@ -173,3 +173,20 @@ def test_bad_frames_are_rejected(scene) -> None:
         validate_image(img[0])
     with pytest.raises(ThermalFrameError, match="plausible"):
         validate_image(np.full((4, 4), 5000.0))
+
+
+def test_baseline_samples_colder_than_the_reference_floor_are_no_reference() -> None:
+    """A baseline view that read the wall (or a cooler neighbour) where the pipe should be
+    made a false hot spot of 100+ degC; those samples are now no reference."""
+    from robot_agent.perception.thermal import PipeProfile, profile_against
+
+    s = np.arange(0.0, 2.0, 0.1)
+    pts, uv = np.column_stack([s, np.zeros_like(s), np.zeros_like(s)]), np.zeros((len(s), 2))
+    base_t = np.full(len(s), 140.0, np.float32)
+    base_t[:10] = 22.0  # its first metre: the wall behind the pipe
+    base = PipeProfile("p", s, pts, uv, base_t, None, 0)
+    now = PipeProfile("p", s, pts, uv, np.full(len(s), 141.0, np.float32), None, 0)
+    assert profile_against(now, base).peak_value > 100  # the false hot spot
+    checked = profile_against(now, base, min_reference_c=120.0)
+    assert checked.peak_value < 2 and checked.s.min() > 0.85  # only the stretch seen as pipe
+    assert not profile_against(now, base, min_reference_c=150.0).visible  # no reference at all
