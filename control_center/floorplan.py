@@ -199,20 +199,11 @@ def hot_stretch(facility: Facility, xy: tuple[float, float], half_length: float 
     """The stretch of the pipe nearest `xy` that a hot spot there heats: (N, 3) points along
     the pipe, at its height, within `half_length` metres (along the pipe) of the point
     nearest `xy`; None when no pipe passes within `max_offset` metres."""
-    best: tuple[float, npt.NDArray[np.float64], float] | None = None
+    best: tuple[float, npt.NDArray[np.float64]] | None = None
     for pipe in facility.pipes:
-        pts = np.asarray(pipe.points, np.float64)
-        seg = np.diff(pts, axis=0)
-        lengths = np.linalg.norm(seg, axis=1)
-        s_at = np.concatenate(([0.0], np.cumsum(lengths)))
-        s = np.arange(0.0, s_at[-1] + step / 2, step)
-        samples = np.column_stack([np.interp(s, s_at, pts[:, 0]), np.interp(s, s_at, pts[:, 1])])
-        d = np.linalg.norm(samples - np.asarray(xy), axis=1)
+        s, points = pipe.axis_samples(step)
+        d = np.linalg.norm(points[:, :2] - np.asarray(xy), axis=1)
         k = int(np.argmin(d))
         if d[k] <= max_offset and (best is None or d[k] < best[0]):
-            near = np.abs(s - s[k]) <= half_length
-            best = (float(d[k]), samples[near], pipe.height)
-    if best is None:
-        return None
-    _, stretch, height = best
-    return np.column_stack([stretch, np.full(len(stretch), height)])
+            best = (float(d[k]), points[np.abs(s - s[k]) <= half_length])
+    return None if best is None else best[1]

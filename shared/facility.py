@@ -120,6 +120,15 @@ class Pipe:
     nominal_temp: float
     valves: tuple[Valve, ...]
 
+    def axis_samples(self, step: float) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+        """Points every `step` metres along the pipe's axis: arc lengths (N,) and facility-frame
+        positions (N, 3) at the pipe's height."""
+        pts = np.asarray(self.points, dtype=float)
+        cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        s = np.arange(0.0, cum[-1] + 1e-9, step)
+        x, y = np.interp(s, cum, pts[:, 0]), np.interp(s, cum, pts[:, 1])
+        return s, np.stack([x, y, np.full_like(x, self.height)], axis=1)
+
 
 @dataclass(frozen=True)
 class Checkpoint:

@@ -192,16 +192,6 @@ class PipeProfile:
         return (float(p[0]), float(p[1]), float(p[2]))
 
 
-def _polyline_samples(pipe: Pipe, step: float) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
-    pts = np.asarray(pipe.points, dtype=float)
-    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
-    s = np.arange(0.0, cum[-1] + 1e-9, step)
-    x = np.interp(s, cum, pts[:, 0])
-    y = np.interp(s, cum, pts[:, 1])
-    return s, np.stack([x, y, np.full_like(x, pipe.height)], axis=1)
-
-
 def pipe_profile(frame: ThermalFrame, pipe: Pipe, temp_c: npt.ArrayLike | None = None,
                  baseline_c: npt.ArrayLike | None = None, step: float = 0.05,
                  min_depth: float = 0.3, smooth: int = 5) -> PipeProfile:
@@ -221,7 +211,7 @@ def pipe_profile(frame: ThermalFrame, pipe: Pipe, temp_c: npt.ArrayLike | None =
     if img.shape != (k.height, k.width):
         raise ThermalFrameError(f"image {img.shape} does not match the frame's {k.width}x{k.height}")
     base = None if baseline_c is None else validate_image(baseline_c, shape=img.shape, what="baseline image")
-    s, world = _polyline_samples(pipe, step)
+    s, world = pipe.axis_samples(step)
     c = np.asarray(frame.camera_position, dtype=float)
     r = np.asarray(frame.camera_rotation, dtype=float).reshape(3, 3)
     cam = (world - c) @ r  # rows: R^T (p - c)
@@ -276,15 +266,12 @@ def profile_against(current: PipeProfile, baseline: PipeProfile, max_gap_m: floa
     """
     if current.pipe_id != baseline.pipe_id:
         raise ValueError(f"profiles of different pipes: {current.pipe_id} and {baseline.pipe_id}")
-    if not (current.visible and baseline.visible):
+    plausible = baseline.temperature >= min_reference_c
+    if not (current.visible and baseline.visible and plausible.any()):
         return PipeProfile(current.pipe_id, current.s[:0], current.points[:0], current.uv[:0],
                            current.temperature[:0], current.temperature[:0], -1)
-    plausible = baseline.temperature >= min_reference_c
     order = np.argsort(baseline.s[plausible])
     bs, bt = baseline.s[plausible][order], baseline.temperature[plausible][order]
-    if not len(bs):
-        return PipeProfile(current.pipe_id, current.s[:0], current.points[:0], current.uv[:0],
-                           current.temperature[:0], current.temperature[:0], -1)
     near = np.abs(current.s[:, None] - bs[None, :]).min(axis=1) <= max_gap_m
     s = current.s[near]
     delta = (current.temperature[near] - np.interp(s, bs, bt)).astype(np.float32)

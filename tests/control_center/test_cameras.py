@@ -14,24 +14,15 @@ from tests.support.frames import plain_rgbd
 KEYS = Keys()
 
 
-def _until(predicate, timeout: float = 10.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.05)
-    return False
-
-
-def _shown(publisher, payload: bytes, feed: CameraFeed) -> bool:
+def _shown(wait_until, publisher, payload: bytes, feed: CameraFeed) -> None:
     """Send `payload` until the feed has a thumbnail (the first puts may beat the subscription)."""
     def sent_and_shown() -> bool:
         publisher.put(payload)
         return feed.latest is not None
-    return _until(sent_and_shown)
+    wait_until(sent_and_shown, what="a thumbnail")
 
 
-def test_a_robots_camera_is_subscribed_only_while_watched(peer_link):
+def test_a_robots_camera_is_subscribed_only_while_watched(peer_link, wait_until):
     center, robot = peer_link
     publisher = robot.declare_publisher(KEYS.sensor("g1_0", "rgbd"))
     feed = CameraFeed(center, KEYS, width=320, max_rate=1e9)
@@ -41,41 +32,43 @@ def test_a_robots_camera_is_subscribed_only_while_watched(peer_link):
         with pytest.raises(ValueError):
             feed.watch("not an id!")
         feed.watch("g1_0")
-        assert feed.robot == "g1_0" and _until(lambda: publisher.matching_status.matching)
+        assert feed.robot == "g1_0"
+        wait_until(lambda: publisher.matching_status.matching, what="the subscription")
 
-        assert _shown(publisher, plain_rgbd("g1_0", (0, 0, 255), stamp=7.5), feed)  # red, in OpenCV's BGR
+        _shown(wait_until, publisher, plain_rgbd("g1_0", (0, 0, 255), stamp=7.5), feed)  # red, in OpenCV's BGR
         thumb = feed.latest
         assert thumb.robot_id == "g1_0" and thumb.stamp == 7.5 and thumb.rgb.shape == (240, 320, 3)
         assert thumb.rgb[120, 160, 0] > 200 and thumb.rgb[120, 160, 2] < 50  # shown as RGB
 
         feed.watch(None)
-        assert feed.latest is None and _until(lambda: not publisher.matching_status.matching)
+        assert feed.latest is None
+        wait_until(lambda: not publisher.matching_status.matching, what="the subscription gone")
     finally:
         feed.close()
         publisher.undeclare()
 
 
-def test_bad_frames_are_dropped_and_the_rate_is_capped_before_decoding(peer_link):
+def test_bad_frames_are_dropped_and_the_rate_is_capped_before_decoding(peer_link, wait_until):
     center, robot = peer_link
     publisher = robot.declare_publisher(KEYS.sensor("g1_0", "rgbd"))
     feed = CameraFeed(center, KEYS, max_rate=1e9)
     try:
         feed.watch("g1_0")
-        assert _until(lambda: publisher.matching_status.matching)
+        wait_until(lambda: publisher.matching_status.matching, what="the subscription")
         publisher.put(plain_rgbd("g1_1", (0, 0, 255)))  # another robot's id on g1_0's key
         publisher.put(plain_rgbd("g1_0", (0, 0, 255), jpeg=b"not a jpeg"))
         publisher.put(b"\x93not msgpack")
-        assert _until(lambda: feed.drops.count == 3), feed.drops.count
+        wait_until(lambda: feed.drops.count == 3, what="three drops")
         assert feed.latest is None
 
         slow = CameraFeed(center, KEYS, max_rate=1e-6)  # one frame, then none for 11 days
         slow.watch("g1_0")
         try:
-            assert _until(lambda: publisher.matching_status.matching)
-            assert _shown(publisher, plain_rgbd("g1_0", (255, 0, 0), stamp=1.0), slow)
+            wait_until(lambda: publisher.matching_status.matching, what="the subscription")
+            _shown(wait_until, publisher, plain_rgbd("g1_0", (255, 0, 0), stamp=1.0), slow)
             for k in range(5):
                 publisher.put(plain_rgbd("g1_0", (0, 255, 0), stamp=2.0 + k))
-            assert _until(lambda: feed.latest is not None and feed.latest.stamp >= 6.0)  # they arrived
+            wait_until(lambda: feed.latest is not None and feed.latest.stamp >= 6.0, what="the later frames")
             assert slow.latest.stamp == 1.0 and slow.drops.count == 0
         finally:
             slow.close()

@@ -115,7 +115,7 @@ def page_has_table_row(text: str, robot_id: str, mode: str) -> bool:
     return any(robot_id in line and mode in line for line in text.splitlines())
 
 
-def test_an_operator_watches_a_robots_camera_on_demand(start_center, connect, make_robot, free_port):
+def test_an_operator_watches_a_robots_camera_on_demand(start_center, connect, make_robot, free_port, wait_until):
     """The center takes in no video until an operator picks a robot in the map's camera panel;
     then its thumbnail shows, and picking none ends the subscription."""
     zenoh_port, ui_port = free_port(), free_port()
@@ -143,8 +143,5 @@ def test_an_operator_watches_a_robots_camera_on_demand(start_center, connect, ma
         assert camera.matching_status.matching
         choice.click()
         page.get_by_role("option", name="none", exact=True).click()
-        deadline = time.monotonic() + 15
-        while camera.matching_status.matching and time.monotonic() < deadline:
-            time.sleep(0.1)
-        assert not camera.matching_status.matching  # the subscription is gone with the pick
+        wait_until(lambda: not camera.matching_status.matching, what="the subscription gone with the pick")
     assert center.stop() == 0
