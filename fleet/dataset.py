@@ -218,18 +218,26 @@ FIRES_PER_SEED = 3
 WORKERS_PER_SEED = 4
 INTRUDERS_PER_SEED = 2
 POSITIVE_SHARE = 0.65
+PATROL_VIEW_SHARE = 0.5
+"""With `patrol_views`, this share of the views is taken as a patrolling robot takes them:
+from a random free pose with a random heading, aimed at nothing. Most are negatives, and
+they show the plant from where the robot's detector really looks (the aimed views of the rest
+frame machines and people from 1.5-8 m, and miss what a passing robot sees at its edges)."""
 
 
 def render_detection(seeds: Sequence[int], samples: int, out: str | os.PathLike, width: int = 160,
-                     height: int = 120, command: str | None = None, progress: bool = True) -> Path:
-    """Render a detection data set into `out` (which must not hold one); returns its path."""
+                     height: int = 120, command: str | None = None, progress: bool = True,
+                     patrol_views: bool = False) -> Path:
+    """Render a detection data set into `out` (which must not hold one); returns its path.
+
+    `patrol_views`: `PATROL_VIEW_SHARE` of the views from random poses (hard negatives)."""
     counts = split_samples(samples, seeds)
     with DatasetWriter(out, "detection", command or _command("detection", seeds, samples, out), seeds,
                        width=width, height=height) as writer, _progress(samples, "detection", progress) as bar:
         for seed, n, scene in _scenes(seeds, counts, robots=2, width=width, height=height, thermal=False):
             _stage_detection_hazards(scene)
             for t in np.sort(scene.rng.uniform(0.0, TIMELINE_S, n)):
-                label, arrays = _detection_sample(scene, seed, float(t))
+                label, arrays = _detection_sample(scene, seed, float(t), patrol_views)
                 writer.add(label, **arrays)
                 bar.update()
     return Path(out)
@@ -259,10 +267,13 @@ def _stage_detection_hazards(scene: Scene) -> None:
         hz.add_person(spec, stops)
 
 
-def _detection_sample(scene: Scene, seed: int, t: float) -> tuple[dict[str, Any], dict[str, npt.NDArray[Any]]]:
+def _detection_sample(scene: Scene, seed: int, t: float, patrol_views: bool = False
+                      ) -> tuple[dict[str, Any], dict[str, npt.NDArray[Any]]]:
     scene.set_time(t)
     rng = scene.rng
-    for _ in range(20):
+    pose = _patrol_pose(scene) if patrol_views and rng.random() < PATROL_VIEW_SHARE else None
+    positive = False
+    for _ in range(0 if pose else 20):
         positive = rng.random() < POSITIVE_SHARE
         target = _positive_target(scene) if positive else None
         if target is None:
@@ -270,7 +281,7 @@ def _detection_sample(scene: Scene, seed: int, t: float) -> tuple[dict[str, Any]
         pose = scene.pose_towards(target, 1.5, 8.0, yaw_jitter=0.6)
         if pose is not None:
             break
-    else:
+    if pose is None:
         raise RuntimeError(f"seed {seed}: no free robot pose near any target at t={t:.1f}")
     x, y, yaw, _ = pose
     scene.place(x, y, yaw)
@@ -299,6 +310,15 @@ def _positive_target(scene: Scene) -> tuple[float, float] | None:
     people = [(p.x, p.y) for p in scene.hazards.people.values() if p.active]
     pool = fires if fires and (not people or scene.rng.random() < 0.6) else people
     return tuple(pool[int(scene.rng.integers(len(pool)))]) if pool else None  # type: ignore[return-value]
+
+
+def _patrol_pose(scene: Scene, tries: int = 100) -> tuple[float, float, float, float] | None:
+    """(x, y, yaw, 0) of a random free robot pose with a random heading; None if none was found."""
+    for _ in range(tries):
+        p = scene.robot_floor.random_free_point(scene.rng)
+        if p is not None and not scene._near_person(*p):
+            return p[0], p[1], float(scene.rng.uniform(-math.pi, math.pi)), 0.0
+    return None
 
 
 def _negative_target(scene: Scene) -> tuple[float, float]:
@@ -615,6 +635,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--intruders", type=int, default=0, metavar="K", help="reid: intruder identities per seed")
     p.add_argument("--workwear", action="store_true",
                    help="reid: random identities in hard-negative pairs that differ only in helmet / vest")
+    p.add_argument("--patrol-views", action="store_true",
+                   help=f"detection: {PATROL_VIEW_SHARE * 100:.0f} %% of the views from random poses and headings "
+                        "(hard negatives where the robot really looks)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
@@ -633,6 +656,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         p.error(f"--width/--height must be 16..1920 x 16..1200, got {a.width}x{a.height}")
     if a.kind == "thermal" and (a.width, a.height) != (160, 120):
         p.error("--width/--height do not apply to thermal (the Lepton is 160x120)")
+    if a.kind != "detection" and a.patrol_views:
+        p.error("--patrol-views applies to detection only")
     if a.kind != "reid" and (a.roster or a.intruders or a.workwear or a.views != VIEWS):
         p.error("--roster, --views, --intruders and --workwear apply to reid only")
     if a.roster and a.workwear:
@@ -652,7 +677,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     command = "python -m fleet.dataset " + shlex.join(argv)
     common = {"command": command, "progress": not a.quiet}
     if a.kind == "detection":
-        render_detection(a.seed_list, a.samples, a.out, a.width, a.height, **common)
+        render_detection(a.seed_list, a.samples, a.out, a.width, a.height, patrol_views=a.patrol_views, **common)
     elif a.kind == "reid":
         render_reid(a.seed_list, a.samples, a.out, a.width, a.height, roster=a.roster, views=a.views,
                     intruders=a.intruders, workwear=a.workwear, **common)

@@ -13,6 +13,8 @@ import pytest
 
 from fleet.dataset import (
     SMOKE_VISIBLE_DELTA,
+    Scene,
+    _patrol_pose,
     _visible_smoke,
     main,
     parse_seeds,
@@ -37,6 +39,30 @@ def detection(tmp_path_factory: pytest.TempPathFactory) -> Dataset:
 
 
 def test_detection_arrays_and_labels_agree_with_masks(detection: Dataset) -> None:
+    _assert_labels_agree_with_masks(detection)
+    assert "python -m fleet.dataset detection" in detection.manifest["command"]
+
+
+def test_patrol_views_come_from_free_poses_all_round(tmp_path: Path) -> None:
+    scene = Scene(3, robots=2, width=160, height=120, thermal=False, facility=load_facility("default"))
+    try:
+        poses = [_patrol_pose(scene) for _ in range(60)]
+        assert all(p is not None and scene.robot_floor.is_free(p[0], p[1]) for p in poses)
+        headings = np.sort([p[2] for p in poses])
+        gaps = np.diff(np.concatenate([headings, headings[:1] + 2 * math.pi]))
+        assert gaps.max() < math.pi / 2  # headings all round, not aimed
+    finally:
+        scene.close()
+    render_detection([3, 4], 12, tmp_path / "patrol", progress=False, patrol_views=True)
+    patrol = Dataset(tmp_path / "patrol", "detection")
+    _assert_labels_agree_with_masks(patrol)
+    render_detection([3, 4], 12, tmp_path / "aimed", progress=False)
+    aimed = Dataset(tmp_path / "aimed", "detection")
+    moved = [a["camera_position"] != b["camera_position"] for a, b in zip(patrol.labels, aimed.labels)]
+    assert 0 < sum(moved) < 12  # some views, not all, taken from random poses
+
+
+def _assert_labels_agree_with_masks(detection: Dataset) -> None:
     rgb, depth, masks = (detection.arrays[k] for k in ("rgb", "depth", "masks"))
     assert rgb.shape == (12, 120, 160, 3) and rgb.dtype == np.uint8
     assert depth.dtype == np.uint16 and masks.dtype == np.uint8
@@ -66,7 +92,6 @@ def test_detection_arrays_and_labels_agree_with_masks(detection: Dataset) -> Non
             if kind in labelled:
                 assert (mask & bit).any()
     assert kinds, "no instance labelled in 12 samples"
-    assert "python -m fleet.dataset detection" in detection.manifest["command"]
 
 
 def test_smoke_is_labelled_where_it_changes_the_picture() -> None:
@@ -165,6 +190,7 @@ def test_parse_seeds_and_split() -> None:
     (["detection", "--seeds", "9-1", "--samples", "3", "--out", "x"], "--seeds"),
     (["detection", "--seeds", "1", "--samples", "0", "--out", "x"], "--samples"),
     (["thermal", "--seeds", "1", "--samples", "2", "--out", "x", "--roster"], "reid only"),
+    (["reid", "--seeds", "1", "--samples", "2", "--out", "x", "--patrol-views"], "detection only"),
     (["smell", "--seeds", "1", "--samples", "2", "--out", "x"], "invalid choice"),
     (["detection", "--seeds", "1", "--samples", "2", "--out", "x", "--width", "5"], "--width"),
 ])
