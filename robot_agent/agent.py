@@ -35,6 +35,7 @@ from robot_agent.decision.patrol import Patrol
 from robot_agent.decision.react import Budget
 from robot_agent.decision.reasoners import REASONERS, make_reasoner
 from robot_agent.decision.reasoners.llm import LlmConfig
+from robot_agent.decision.shadow import Shadow
 from robot_agent.decision.thermal_watch import ThermalWatch
 from robot_agent.memory.baselines import BaselineStore
 from robot_agent.memory.personnel import PersonnelDatabase
@@ -252,6 +253,7 @@ class Agent:
         """The robot lies fallen (policy backend): it reports mode "fallen" and waits to be stood up."""
         self.alerts = AlertSender(session, keys, rid, state_dir=config.state_dir)
         self.watch = HazardWatch(facility, rid, utc_offset_h=config.utc_offset_h)
+        self.shadow = Shadow(rid)
         self.perception, self._personnel = None, None
         if config.perception:
             encoder = ReidEncoder()
@@ -414,6 +416,8 @@ class Agent:
         alert_id = self.alerts.raise_alert(a.hazard, a.position, stamp=now, severity=a.severity, stage=a.stage,
                                            summary=a.summary, rgb_jpeg=rgb_jpeg,
                                            trace=[f"{a.track_id} confirmed", a.summary])
+        if a.track_id == self.shadow.track_id:
+            self.shadow.stop()  # the person shadowed is now an intruder: the protocol takes over
         self.responder.open_for(a, alert_id, now)
 
     def _checkpoint_at(self, pose: tuple[float, float, float]) -> str | None:
@@ -425,11 +429,13 @@ class Agent:
     def _drive(self, pose: tuple[float, float, float], velocity: tuple[float, float, float],
                now: float) -> tuple[float, float, float]:
         """This tick's command: out of a closed zone first, then the leading response, then the
-        control center's goal, else the patrol."""
+        control center's goal, then an unknown person to keep in sight, else the patrol."""
         exit_walk = self._keep_out(pose)
         driver = self.responder.driver()
         held = self.held.intent(pose[:2])
-        if exit_walk is not None or driver is not None or held is not None:
+        shadow = (self.shadow.update(now, self.watch, pose[:2])
+                  if self.perception is not None and driver is None and held is None else None)
+        if exit_walk is not None or driver is not None or held is not None or shadow is not None:
             self.patrol.goal_since = now  # the patrol's clock for the next checkpoint waits too
         if exit_walk is not None:
             return self.legs.drive(KEEP_OUT, exit_walk, pose, velocity)
@@ -437,6 +443,8 @@ class Agent:
             return self.legs.drive(driver, driver.intent, pose, velocity)
         if held is not None:
             return self.legs.drive(self.held, held, pose, velocity)
+        if shadow is not None:
+            return self.legs.drive(self.shadow, shadow, pose, velocity)
         return self._patrol(pose, velocity, now)
 
     def _keep_out(self, pose: tuple[float, float, float]) -> Intent | None:
@@ -525,7 +533,8 @@ class Agent:
     def _state(self, odom: Odometry, now: float) -> RobotState:
         held = self.held.task
         goal = self.patrol.goal if held is None else None
-        responding = self._exit is not None or self.responder.busy or held is not None
+        responding = (self._exit is not None or self.responder.busy or held is not None
+                      or self.shadow.track_id is not None)
         return RobotState(
             robot_id=self.config.robot_id, stamp=now,
             pose=Pose2D(x=odom.pose.x, y=odom.pose.y, yaw=odom.pose.yaw),

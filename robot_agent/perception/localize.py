@@ -34,6 +34,28 @@ def back_project(frame: RgbdFrame, u: float, v: float, z: float) -> tuple[float,
     return float(world[0]), float(world[1]), float(world[2])
 
 
+FLOOR_RANGE_M = 15.0
+"""Farthest floor point `floor_point` gives: at 15 m a pixel of the 160 x 120 head camera spans
+about a metre of floor, as coarse as a person's position is still worth tracking."""
+
+
+def floor_point(frame: RgbdFrame, u: float, v: float, max_range_m: float = FLOOR_RANGE_M
+                ) -> tuple[float, float, float] | None:
+    """Where the ray through pixel (u, v) meets the floor (z = 0), None if it looks level or up or
+    meets it beyond `max_range_m` of the camera. Places what stands on the floor beyond the depth
+    camera's range from the image row of its feet."""
+    rotation = np.asarray(frame.camera_rotation, dtype=np.float64).reshape(3, 3)
+    position = np.asarray(frame.camera_position, dtype=np.float64)
+    k = frame.intrinsics
+    ray = rotation @ np.array([(u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0])
+    if ray[2] >= -1e-6 or not np.isfinite(ray).all() or position[2] <= 0.0:
+        return None
+    point = position + ray * (-position[2] / ray[2])
+    if math.hypot(point[0] - position[0], point[1] - position[1]) > max_range_m:
+        return None
+    return float(point[0]), float(point[1]), 0.0
+
+
 def box_depth(depth_mm: npt.NDArray[np.uint16], box: tuple[int, int, int, int], *,
               central_fraction: float = 0.5, percentile: float = 25.0, min_returns: int = 3) -> float | None:
     """Robust depth (metres) of a box's central region, None with fewer than `min_returns` returns.

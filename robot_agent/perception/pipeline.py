@@ -18,7 +18,7 @@ from robot_agent.memory.personnel import Match, PersonnelDatabase
 from robot_agent.perception.depth import decode_depth_mm
 from robot_agent.perception.detection import DETECTION_KINDS, Detection, severity
 from robot_agent.perception.fire_smoke import FireSmokeDetector
-from robot_agent.perception.localize import localize, localize_mask, mask_points
+from robot_agent.perception.localize import floor_point, localize, localize_mask, mask_points
 from robot_agent.perception.reid import ReidEncoder
 from robot_agent.perception.yolo_onnx import YoloOnnxDetector
 from shared.datasets import person_crop
@@ -144,8 +144,13 @@ class Perception:
     @staticmethod
     def _place(frame: RgbdFrame, d: Detection, mask: npt.NDArray[np.bool_] | None,
                depth: npt.NDArray[np.uint16]) -> tuple[float, float, float] | None:
-        """From the detection's own pixels where they have depth, else from its box."""
-        return (localize_mask(frame, mask, depth) if mask is not None else None) or localize(frame, d.box, depth)
+        """From the detection's own pixels where they have depth, else from its box; a person
+        beyond the depth camera's range from where their feet (the box's bottom) meet the floor."""
+        placed = (localize_mask(frame, mask, depth) if mask is not None else None) or localize(frame, d.box, depth)
+        u0, _, u1, v1 = d.box
+        if placed is None and d.kind == "person" and v1 < frame.intrinsics.height - 1:
+            placed = floor_point(frame, (u0 + u1 + 1) / 2.0, v1 + 1.0)
+        return placed
 
     def _mask(self, d: Detection, probs: npt.NDArray[np.float32], shape: tuple[int, ...]) -> npt.NDArray[np.bool_]:
         """The detection's pixels: its class map above threshold, inside its box."""

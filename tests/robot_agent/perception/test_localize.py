@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from robot_agent.perception.localize import box_depth, localize
+from robot_agent.perception.localize import box_depth, floor_point, localize
 from shared.messages import CameraIntrinsics, RgbdFrame
 
 W, H = 64, 48
@@ -67,3 +67,13 @@ def test_bad_inputs_are_rejected() -> None:
         localize(_frame(depth, rotation=(2.0, 0, 0, 0, 1, 0, 0, 0, 1)), BOX)
     with pytest.raises(ValueError, match="central_fraction"):
         box_depth(depth, BOX, central_fraction=0.0)
+
+
+def test_a_floor_pixel_is_placed_where_its_ray_meets_the_floor() -> None:
+    frame = _frame(np.zeros((H, W)))
+    # 25 px below the principal point: the ray drops 0.5 m per metre, so from 1.5 m up it meets
+    # the floor 3 m east of the camera.
+    assert floor_point(frame, 31.5, 48.5) == pytest.approx((4.0, 2.0, 0.0))
+    assert floor_point(frame, 31.5, 23.5) is None  # level: never meets the floor
+    assert floor_point(frame, 31.5, 10.0) is None  # looking up
+    assert floor_point(frame, 31.5, 24.5) is None  # meets it 75 m away, beyond FLOOR_RANGE_M

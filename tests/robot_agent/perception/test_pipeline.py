@@ -142,3 +142,22 @@ def test_a_fire_lying_flat_on_the_floor_is_a_marking_not_a_fire(perception, fram
     depth[v0:v1 + 1, u0:u1 + 1] = np.where(down, np.clip(cam_z / -np.where(down, rays[..., 2], -1) * 1000, 0, 65535), 0)
     flat = perception.rgbd(rgbd_frame(label, rgb, depth.astype(np.uint16)))
     assert not any(s.kind == "fire" and box_iou(s.detection.box, tuple(fire["box"])) > 0.3 for s in flat)
+
+
+def test_a_person_beyond_the_depth_range_is_placed_from_their_feet() -> None:
+    """A worker 9 m ahead, where the D455 returns no depth: placed on the floor under the box."""
+    from fleet.dataset import Scene
+    from fleet.scenarios import ROSTER
+    from shared.facility import load_facility
+
+    scene = Scene(3, robots=1, width=160, height=120, thermal=False, facility=load_facility("default"))
+    try:
+        scene.hazards.add_standing_person(ROSTER[0], 20.0, 21.0, 0.0)
+        scene.place(11.0, 21.0, 0.0)
+        scene.set_time(0.0)
+        frame = scene.sim.camera.capture(scene.sim.data, scene.robot, 0.0)
+    finally:
+        scene.close()
+    people = [s for s in Perception(FireSmokeDetector()).rgbd(frame) if s.kind == "person"]
+    assert len(people) == 1 and people[0].world is not None
+    assert np.hypot(people[0].world[0] - 20.0, people[0].world[1] - 21.0) < 1.0

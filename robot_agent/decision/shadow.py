@@ -1,0 +1,128 @@
+"""Keep an unknown person in sight while they walk the open floor (L4).
+
+The access rule alerts on a person the personnel database does not know only once they stand
+in a restricted zone, and a patrolling robot that walks on loses them before they get there:
+the intrusion is then found on a later round, or never. So a robot that has identified
+somebody as unknown (`HazardWatch.identities`, `MIN_ID_VOTES` frames) leaves its patrol and
+shadows them: it turns to face them and walks to within `SHADOW_RANGE_M`, re-aiming as they
+move. The moment they step into a restricted zone their track is still live, the watch alerts,
+and the intruder protocol takes over. Out of sight (behind a machine, `LOST_S`), the robot walks
+on to where they should be by now and takes up the person track that starts there. It goes
+back to its patrol when nobody turns up for `SEARCH_S`, when later frames name a known person,
+or after `MAX_SHADOW_S` (they stay on the open floor: the patrol has other places to watch); a
+person given up on is not shadowed again.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+
+from robot_agent.action.legs import Intent
+from robot_agent.decision.hazard_watch import HazardWatch
+from robot_agent.understanding.tracks import Track
+
+log = logging.getLogger(__name__)
+
+SHADOW_RANGE_M = 4.0
+"""How near the robot walks to the person: close enough to keep re-identifying them (a person
+is 22 px tall at ~8 m), not in their way."""
+REAIM_M = 1.0
+"""The walk's goal moves when the person has moved this far from where it was aimed."""
+LOST_S = 4.0
+"""A track unseen this long is out of sight (the tracker keeps it up to 10 s, coasting)."""
+SEARCH_S = 10.0
+"""Out of sight, the robot walks on to where the person should be by now for this long, and
+takes up a person track that starts near there (`PICK_UP_M`): the same person, seen again."""
+PICK_UP_M = 3.0
+MAX_SHADOW_S = 120.0
+"""Longest a robot shadows one person."""
+
+
+@dataclass
+class Shadow:
+    """The unknown person this robot keeps in sight, if any, and the legs' intent for it.
+
+    Attributes:
+        robot_id: for the log.
+        track_id: the person's track in the robot's watch; None while not shadowing.
+    """
+
+    robot_id: str
+    track_id: str | None = None
+    since: float = 0.0
+    _last: Track | None = None
+    """The shadowed track when last seen: where a search for them starts."""
+    _intent: Intent | None = None
+    _aim: tuple[float, float] | None = None
+    _done: set[str] = field(default_factory=set)
+
+    def update(self, now: float, watch: HazardWatch, xy: tuple[float, float]) -> Intent | None:
+        """What the legs should do to keep the person in sight from `xy`; None: nobody to shadow."""
+        people = {t.track_id: t for t in watch.tracker.tracks(include_tentative=True)
+                  if t.kind == "person" and now - t.last_seen <= LOST_S}
+        who = watch.identities()
+        unknown = {tid for tid, (match, _) in who.items() if match.person_id is None}
+        if self.track_id is not None and self.track_id not in people:
+            self._pick_up(now, people, who)
+        if self.track_id is not None:
+            why = ("lost them" if self.track_id not in people and now - self._last.last_seen > SEARCH_S
+                   else "they are known after all" if self.track_id in who and self.track_id not in unknown
+                   else "shadowed long enough" if now - self.since > MAX_SHADOW_S else None)
+            if why is not None:
+                log.info("%s: stops shadowing %s (%s)", self.robot_id, self.track_id, why)
+                self.stop()
+        if self.track_id is None:
+            candidates = sorted((tid for tid in unknown & people.keys() if tid not in self._done),
+                                key=lambda tid: math.dist(xy, people[tid].position))
+            if not candidates:
+                return None
+            self.track_id, self.since = candidates[0], now
+            log.info("%s: shadows unknown person %s at (%.1f, %.1f)", self.robot_id, self.track_id,
+                     *people[self.track_id].position)
+        if self.track_id in people:
+            self._last = people[self.track_id]
+        person = _ahead(self._last, now)
+        if self._intent is None or self._aim is None or math.dist(person, self._aim) > REAIM_M:
+            self._aim = person
+            self._intent = Intent(goal=_approach(xy, person), face=person)
+        elif self._intent.blocked:  # no way nearer (a machine between): watch from here
+            self._intent = Intent(face=person)
+        else:
+            self._intent.face = person  # keep facing them between re-aims
+        return self._intent
+
+    def _pick_up(self, now: float, people: dict[str, Track], who: dict) -> None:
+        """The shadowed track is gone (out of sight for a moment, behind a machine): carry on
+        with a person track near where they should be now that nobody has named a known person."""
+        guess = _ahead(self._last, now)
+        near = [t for tid, t in people.items() if tid not in self._done and t.first_seen >= self._last.first_seen
+                and not (tid in who and who[tid][0].person_id is not None)
+                and math.dist(t.position, guess) <= PICK_UP_M]
+        if near:
+            self._done.add(self.track_id)
+            self.track_id = min(near, key=lambda t: math.dist(t.position, guess)).track_id
+            self._last = people[self.track_id]
+
+    def stop(self) -> None:
+        """Stop shadowing: lost, known, long enough, or another owner takes the legs for good
+        (the person's alert opened a response). A track given up on is not taken up again."""
+        if self.track_id is not None:
+            self._done.add(self.track_id)
+        self.track_id, self._last, self._intent, self._aim = None, None, None, None
+
+
+def _ahead(track: Track, now: float) -> tuple[float, float]:
+    """Where the track's person should be now, walking on as they were (at most SEARCH_S ahead)."""
+    dt = min(max(now - track.t, 0.0), SEARCH_S)
+    return track.position[0] + track.velocity[0] * dt, track.position[1] + track.velocity[1] * dt
+
+
+def _approach(xy: tuple[float, float], person: tuple[float, float]) -> tuple[float, float] | None:
+    """The point SHADOW_RANGE_M short of the person on the line from the robot; None when nearer."""
+    d = math.dist(xy, person)
+    if d <= SHADOW_RANGE_M:
+        return None
+    u = (d - SHADOW_RANGE_M) / d
+    return xy[0] + u * (person[0] - xy[0]), xy[1] + u * (person[1] - xy[1])

@@ -1,0 +1,90 @@
+"""Shadow: an unknown person on the open floor is kept in sight until they are an intruder."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from robot_agent.decision.hazard_watch import HazardWatch
+from robot_agent.decision.shadow import LOST_S, MAX_SHADOW_S, SEARCH_S, SHADOW_RANGE_M, Shadow
+from robot_agent.memory.personnel import Match
+from shared.facility import load_facility
+from tests.robot_agent.decision.test_hazard_watch import QA, UNKNOWN, person
+
+ROBOT = (30.0, 15.0)
+
+
+@pytest.fixture
+def watch() -> HazardWatch:
+    return HazardWatch(load_facility("default"), "g1_0")
+
+
+def test_an_unknown_person_walking_the_open_floor_is_approached_faced_and_then_alerted_in_the_zone(
+        watch: HazardWatch) -> None:
+    shadow = Shadow("g1_0")
+    t, alerts = 0.0, []
+    for x in (38.0, 38.5, 39.0):  # production floor, open: identified unknown, no alert
+        alerts += watch.observe(t, [person(x, 6.0, UNKNOWN)])
+        t += 0.2
+    assert alerts == []
+    intent = shadow.update(t, watch, ROBOT)
+    assert intent is not None and shadow.track_id is not None
+    assert intent.face == pytest.approx((39.0, 6.0), abs=0.3)
+    assert math.dist(intent.goal, intent.face) == pytest.approx(SHADOW_RANGE_M, abs=0.3)
+    assert shadow.update(t, watch, ROBOT) is intent  # the same walk while they stand
+    for x in (40.0, 41.0, 42.0):  # on towards the electrical room: the walk is re-aimed
+        alerts += watch.observe(t, [person(x, 6.0, UNKNOWN)])
+        t += 0.5
+    moved = shadow.update(t, watch, ROBOT)
+    assert moved is not intent and moved.face[0] > 41.0
+    for x in (44.5, 45.0, 45.5):  # through the door: still tracked, so alerted at once
+        alerts += watch.observe(t, [person(x, 6.0, UNKNOWN)])
+        t += 0.5
+    assert [a.hazard for a in alerts] == ["intruder"] and alerts[0].track_id == shadow.track_id
+    shadow.stop()
+    assert shadow.track_id is None and shadow.update(t, watch, ROBOT) is None  # not taken up again
+
+
+def test_a_known_worker_is_not_shadowed_and_a_lost_person_is_searched_for_then_let_go(watch: HazardWatch) -> None:
+    shadow = Shadow("g1_0")
+    for i in range(3):
+        watch.observe(i * 0.2, [person(20.0, 20.0, QA)])
+    assert shadow.update(0.6, watch, ROBOT) is None
+    for i in range(3):
+        watch.observe(1.0 + i * 0.2, [person(10.0, 5.0, UNKNOWN)])
+    assert shadow.update(1.5, watch, ROBOT) is not None
+    searching = shadow.update(1.4 + LOST_S + 0.5, watch, ROBOT)  # out of sight: on to where they were
+    assert searching is not None and searching.face == pytest.approx((10.0, 5.0), abs=0.5)
+    assert shadow.update(1.4 + SEARCH_S + 0.5, watch, ROBOT) is None  # nobody turned up: back to the patrol
+    assert shadow.track_id is None
+
+
+def test_a_person_seen_again_where_the_lost_one_walked_to_is_taken_up(watch: HazardWatch) -> None:
+    shadow = Shadow("g1_0")
+    t = 0.0
+    for i in range(6):  # walking east at 1 m/s
+        watch.observe(t, [person(10.0 + t, 5.0, UNKNOWN)])
+        t += 0.2
+    shadow.update(t, watch, ROBOT)
+    first = shadow.track_id
+    t += 5.0  # behind a machine for 5 s; the old track is gone
+    for _ in range(8):
+        watch.observe(t, [])
+        t += 0.2
+    watch.observe(t, [person(10.0 + t, 5.0, Match(None, 0.5, None))])  # seen again, not yet identified
+    intent = shadow.update(t, watch, ROBOT)
+    assert shadow.track_id not in (None, first)
+    assert intent.face == pytest.approx((10.0 + t, 5.0), abs=0.5)
+
+
+def test_shadowing_ends_after_its_time_even_with_the_person_in_view(watch: HazardWatch) -> None:
+    shadow = Shadow("g1_0")
+    t = 0.0
+    while t < MAX_SHADOW_S + 5.0:
+        watch.observe(t, [person(10.0, 5.0, UNKNOWN)])
+        intent = shadow.update(t, watch, (12.0, 5.0))
+        if 2.0 <= t < MAX_SHADOW_S:  # identified after three frames
+            assert intent is not None and intent.goal is None  # within range: it only watches
+        t += 1.0
+    assert intent is None
