@@ -46,14 +46,16 @@ class DetectorConfig:
         this many pixels tall (0 = keep all): the dark ceiling / black background above the
         walls reads as thin smoke strips along the top edge.
 
-    Defaults were picked on seeds 900-909 (400 frames) with `fleet.scoring`; see weights/README.md.
+    Defaults were picked for the committed width-24 net on seeds 900-909 (400 frames) with
+    `fleet.scoring`; see weights/README.md. (The width-16 net needed `top_strip_px` 8 for smoke;
+    the wider one does not draw those strips, and dropping them lost real plumes at the top.)
     """
 
-    thresholds: Mapping[str, float] = field(default_factory=lambda: {"fire": 0.5, "smoke": 0.5, "person": 0.5})
-    min_area_px: Mapping[str, int] = field(default_factory=lambda: {"fire": 20, "smoke": 20, "person": 30})
-    close_px: Mapping[str, int] = field(default_factory=lambda: {"fire": 3, "smoke": 5, "person": 0})
+    thresholds: Mapping[str, float] = field(default_factory=lambda: {"fire": 0.5, "smoke": 0.6, "person": 0.5})
+    min_area_px: Mapping[str, int] = field(default_factory=lambda: {"fire": 20, "smoke": 30, "person": 30})
+    close_px: Mapping[str, int] = field(default_factory=lambda: {"fire": 3, "smoke": 3, "person": 0})
     min_confidence: Mapping[str, float] = field(default_factory=lambda: {"fire": 0.0, "smoke": 0.9, "person": 0.0})
-    top_strip_px: Mapping[str, int] = field(default_factory=lambda: {"fire": 0, "smoke": 8, "person": 0})
+    top_strip_px: Mapping[str, int] = field(default_factory=lambda: {"fire": 0, "smoke": 0, "person": 0})
 
     def __post_init__(self) -> None:
         for name, table in (("thresholds", self.thresholds), ("min_area_px", self.min_area_px),
