@@ -88,6 +88,9 @@ FALL_SEVERITY = 0.4
 REVISIT_S = 30.0
 """A robot whose next checkpoint is the one it stands at (a loop of one) visits it again after
 this long, not at every tick (20 CheckpointVisits a second, its states full of them)."""
+PEER_RADIUS_M = 1.0
+"""A person sighting this near another robot's latest reported position (2 Hz poses: up to
+0.5 m stale at walking speed, plus the sighting's own error) is that robot."""
 
 
 @dataclass(frozen=True)
@@ -394,6 +397,8 @@ class Agent:
         except FrameError as exc:
             self.drops.drop(self.keys.sensor(self.config.robot_id, "rgbd"), exc)
             return None
+        peers = list(self._inbox.fleet(now, self.config.robot_id).values())
+        sightings = [s for s in sightings if not _is_peer(s, peers)]
         for a in self.watch.observe(now, sightings):
             self._alert(a, now, rgb_jpeg=frame.rgb_jpeg)
         return frame.stamp, sightings
@@ -559,6 +564,12 @@ class Agent:
         self.reporter.close()
         for sub in self._subs:
             sub.undeclare()
+
+
+def _is_peer(s: Sighting, peers: list[tuple[float, float]]) -> bool:
+    """A "person" where another robot of the fleet stands is that robot (a G1 is a humanoid)."""
+    return s.kind == "person" and s.world is not None and any(
+        math.dist(s.world[:2], p) <= PEER_RADIUS_M for p in peers)
 
 
 def run(agent: Agent, clock: Clock, stop: threading.Event) -> None:

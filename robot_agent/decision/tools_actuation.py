@@ -159,8 +159,8 @@ def actuation_alert(ctx: ToolContext, to: Literal[ALERT_TARGETS], text: Annotate
         track_id: for perimeter: the intruder's person track.
         stage: for control_center: the fire stage now (1-4); null keeps the one alerted.
         hazard: for control_center, a fire or smoke response only: what it turned out to be (the flame of an alerted smoke); null keeps the one alerted.
-        x: for control_center: where the hazard turned out to be, facility x in metres (give y too); null keeps the alerted place.
-        y: for control_center: facility y in metres.
+        x: for control_center: where the hazard turned out to be, facility x in metres (give y too); null keeps the alerted place. For perimeter: where the intruder was last seen, used when their track is gone (out of sight).
+        y: for control_center and perimeter: facility y in metres.
 
     Returns:
         to, and alert_id, hazard and position (as alerted) for control_center, zone and position for perimeter, channel for the others.
@@ -180,12 +180,18 @@ def actuation_alert(ctx: ToolContext, to: Literal[ALERT_TARGETS], text: Annotate
                                    inc.stage if stage is None else stage, text)
         return {"to": to, "alert_id": alert_id, "hazard": hazard or inc.hazard, "position": xy_list(position)}
     if to == "perimeter":
-        t = find_track(ctx, track_id, "person")
-        zone = perimeter_zone(ctx.facility, t.position)
+        try:
+            t = find_track(ctx, track_id, "person")
+            where, velocity = t.position, t.velocity
+        except ToolError:
+            if x is None or y is None:
+                raise
+            where, velocity = (x, y), (0.0, 0.0)  # out of sight: fence them in where they were last seen
+        zone = perimeter_zone(ctx.facility, where)
         if zone is None:
             raise ToolError(f"person {track_id} stands in no zone: a perimeter is set up around a zone")
-        ctx.comms.report_intruder(inc.response_id, zone.id, t.position, t.velocity)
-        return {"to": to, "zone": zone.id, "position": xy_list(t.position)}
+        ctx.comms.report_intruder(inc.response_id, zone.id, where, velocity)
+        return {"to": to, "zone": zone.id, "position": xy_list(where)}
     ctx.comms.notify(to, inc.response_id, text)
     return {"to": to, "channel": to}
 

@@ -7,7 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from robot_agent.agent import REVISIT_S, Agent, parse_args
+from robot_agent.agent import PEER_RADIUS_M, REVISIT_S, Agent, _is_peer, parse_args
+from robot_agent.perception.detection import Detection
+from robot_agent.perception.pipeline import Sighting
 from shared.facility import load_facility
 from shared.keys import Keys
 from shared.messages import Alert, ClockTick, Odometry, PatrolTask, Pose2D, RobotPose, TraceStep, Twist2D
@@ -137,3 +139,14 @@ def test_a_loop_of_one_checkpoint_is_visited_again_only_after_revisit_s(tmp_path
             assert [v.stamp >= first + REVISIT_S for v in agent.visits] == [False, True]
         finally:
             agent.close()
+
+
+def test_a_person_where_another_robot_stands_is_that_robot() -> None:
+    def seen(kind: str, x: float) -> Sighting:
+        return Sighting(Detection(kind, (70, 20, 85, 100), 0.9, 900), 0.0, "", (x, 5.0, 0.9), None)
+
+    peers = [(10.0, 5.0), (30.0, 20.0)]
+    assert _is_peer(seen("person", 10.0 + PEER_RADIUS_M * 0.8), peers)
+    assert not _is_peer(seen("person", 10.0 + PEER_RADIUS_M * 1.5), peers)
+    assert not _is_peer(seen("fire", 10.0), peers)  # a fire at a robot is still a fire
+    assert not _is_peer(Sighting(Detection("person", (70, 20, 85, 100), 0.9, 900), 0.0, "", None, None), peers)

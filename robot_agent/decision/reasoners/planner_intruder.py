@@ -4,7 +4,9 @@ Detect, re-identify, apply the zone and hours rule (a person it allows ends the 
 a false alarm), approach to a few metres (another way round when the direct one is blocked),
 challenge them verbally, ask the control center for a perimeter, alert security, then keep
 tracking: every few seconds look again, update the perimeter with the intruder's position and
-follow. Security takes over after HANDOVER_S; a person lost for LOST_S ends it too.
+follow. Out of sight, the perimeter and security are asked for at once and the robot walks on to
+where the person was heading. Security takes over after HANDOVER_S; a person lost for LOST_S
+ends it too.
 """
 
 from __future__ import annotations
@@ -19,8 +21,13 @@ from robot_agent.decision.reasoners.history import History
 from robot_agent.decision.reasoners.moves import LOCOMOTION, approach, fmt
 
 APPROACH_M = 3.0
-RECHECK_S = 5.0
+RECHECK_S = 3.0
+"""Seconds between looks while tracking: a person walking 1 m/s is 3 m on, mostly still in view
+(shorter runs the step budget out before the 120 s handover)."""
 LOST_S = 30.0
+SEARCH_AHEAD_S = 3.0
+"""Out of sight, the search walks to where the person would be after this long at their last
+velocity (an intruder walks about inside the zone, so no further)."""
 HANDOVER_S = 120.0
 """Tracking time after security was alerted before the response hands over to them."""
 CHALLENGE_AFTER_S = 45.0
@@ -64,7 +71,7 @@ def respond(h: History, inc: Incident, now: float) -> Decision:
     seen = sightings(h, inc)
     person = seen[-1][1] if seen and seen[-1][0] == look.stamp else None
     if person is None:
-        return _lost(h, inc, seen, now)
+        return _lost(h, inc, seen, now, tuple(look.data["robot"][:2]))
     step = _identify(h, person)
     if step is not None:
         return step
@@ -138,16 +145,34 @@ def _perimeter(tid: str, thought: str) -> Call:
     return Call(thought, ALERT, {"to": "perimeter", "track_id": tid, "text": "intruder position update"})
 
 
-def _lost(h: History, inc: Incident, seen: list[tuple[float, Mapping[str, Any]]], now: float) -> Decision:
-    last_t, last_xy = (seen[-1][0], tuple(seen[-1][1]["position"])) if seen else (inc.opened_at, inc.xy)
+def _lost(h: History, inc: Incident, seen: list[tuple[float, Mapping[str, Any]]], now: float,
+          robot: XY) -> Decision:
+    """Out of sight: the perimeter and security first (they need not wait for a challenge), then
+    walk to where the person was heading and look there; security takes over after LOST_S."""
+    last_t, last = seen[-1] if seen else (inc.opened_at, None)
+    last_xy = (last["position"][0], last["position"][1]) if last else inc.xy
     if now - last_t >= LOST_S:
         if not h.tried(ALERT, to="security"):
             return Call(f"Lost them {now - last_t:.0f} s ago near {fmt(last_xy)}: tell security.", ALERT,
                         {"to": "security", "text": f"Intruder last seen at {fmt(last_xy)}; the robot lost them."})
         return Finish(f"Lost the person for {now - last_t:.0f} s; security knows.", "handed_over")
+    if last is not None and not h.succeeded(ALERT, to="perimeter"):
+        return Call(f"Out of sight since {fmt(last_xy)}: ask the control center for a perimeter there.", ALERT,
+                    {"to": "perimeter", "track_id": last["track_id"], "x": last_xy[0], "y": last_xy[1],
+                     "text": "intruder out of sight"})
+    if not h.tried(ALERT, to="security"):
+        return Call("Alert human security: an intruder, out of sight for now.", ALERT,
+                    {"to": "security", "text": f"Intruder last seen at {fmt(last_xy)}, out of sight; the robot "
+                                               "is searching."})
+    velocity = last["velocity"] if last else (0.0, 0.0)
+    dt = min(now - last_t, SEARCH_AHEAD_S)
+    guess = (last_xy[0] + velocity[0] * dt, last_xy[1] + velocity[1] * dt)
+    move = approach(h, guess, robot, APPROACH_M, "Not in sight: search where they were heading")
+    if not isinstance(move, str):
+        return move
     if not h.tried(LOCOMOTION, fresh=True, action="face"):
-        return Call(f"Not in sight: turn to where they were, {fmt(last_xy)}.", LOCOMOTION,
-                    {"action": "face", "x": last_xy[0], "y": last_xy[1]})
+        return Call(f"Not in sight: turn to where they were heading, {fmt(guess)}.", LOCOMOTION,
+                    {"action": "face", "x": guess[0], "y": guess[1]})
     return Wait(f"Look for them again in {RECHECK_S:g} s.", RECHECK_S)
 
 

@@ -12,7 +12,7 @@ import pytest
 
 from robot_agent.decision.context import Identity, Incident
 from robot_agent.decision.orchestra import default_orchestra
-from robot_agent.decision.react import Budget
+from robot_agent.decision.react import Budget, Response
 from robot_agent.decision.reasoners import make_reasoner
 from robot_agent.decision.reasoners.base import Call, Step
 from shared.facility import Facility, load_facility, parse_facility, resolve_facility_path
@@ -417,3 +417,34 @@ def test_smoke_alone_among_chemicals_calls_the_fire_brigade_and_is_not_flooded(f
     assert [a for a, _ in actions(plant)] == []  # no foam on smoke alone
     assert plant.notified("emergency_services") and plant.notified("operators")
     assert r.outcome == "handed_over" and r.steps[-1].stamp - inc.opened_at >= SMOKE_WATCH_S
+
+
+def test_an_intruder_lost_from_sight_is_fenced_in_at_once_and_searched_for_where_they_went(facility) -> None:
+    """Out of sight before the challenge (through a door, behind a machine): the perimeter (where
+    they were last seen) and security are asked for at once, and the robot walks on their way."""
+    plant, inc = intruder_scene(facility, 23.0, Identity(None, None, False, 4, 0.3))
+    person = plant.person
+    person.waypoints, person.speed = [person.xy, (41.0, 38.0)], 0.8  # walking on, north-east
+    plant.advance(1.0)
+    response = Response(inc, PLANNER, default_orchestra(), plant.context())
+    response.step(plant.percepts.now)  # the first look sees them
+    plant.person, last = None, person.xy
+    for _ in range(12):  # 12 s out of sight, walking on
+        response.step(plant.percepts.now)
+        plant.advance(1.0)
+        person.step(1.0)
+    assert not plant.logged("speak")
+    fenced = response.steps[first(response, "actuation_alert", to="perimeter")]
+    assert fenced.ok and fenced.data["zone"] == "quality_lab"
+    assert plant.notified("security")
+    search = [s.arguments for s in response.steps if s.tool == "actuation_locomotion"
+              and s.arguments["action"] == "go_to" and "search" in s.thought]
+    aim = (search[-1]["face_x"], search[-1]["face_y"])
+    assert math.dist(aim, (41.0, 38.0)) < math.dist(last, (41.0, 38.0)) - 1.0  # on their way, not back
+    plant.person = person  # in sight again
+    for _ in range(60):
+        if response.done or plant.logged("speak"):
+            break
+        response.step(plant.percepts.now)
+        plant.advance(1.0)
+    assert plant.logged("speak") and "restricted area" in plant.logged("speak")[0]["text"]
