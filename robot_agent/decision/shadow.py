@@ -3,7 +3,7 @@
 The access rule alerts on a person the personnel database does not know only once they stand
 in a restricted zone, and a patrolling robot that walks on loses them before they get there:
 the intrusion is then found on a later round, or never. So a robot that has identified
-somebody as unknown (`HazardWatch.identities`, `MIN_ID_VOTES` frames) leaves its patrol and
+somebody as unknown (`HazardWatch.identities`, `MIN_VOTES` frames) leaves its patrol and
 shadows them: it turns to face them and walks to within `SHADOW_RANGE_M`, re-aiming as they
 move. The moment they step into a restricted zone their track is still live, the watch alerts,
 and the intruder protocol takes over. Out of sight (behind a machine, `LOST_S`), the robot walks
@@ -36,6 +36,10 @@ SEARCH_S = 10.0
 """Out of sight, the robot walks on to where the person should be by now for this long, and
 takes up a person track that starts near there (`PICK_UP_M`): the same person, seen again."""
 PICK_UP_M = 3.0
+MIN_VOTES = 5
+"""Frames that named nobody before a robot leaves its patrol for a person: the watch alerts on
+three, but a worker seen small and far can draw three "unknown" votes and cost a patrol minutes
+(a fire scenario's robot turned away from the first smoke after one)."""
 MAX_SHADOW_S = 120.0
 """Longest a robot shadows one person."""
 
@@ -63,12 +67,13 @@ class Shadow:
         people = {t.track_id: t for t in watch.tracker.tracks(include_tentative=True)
                   if t.kind == "person" and now - t.last_seen <= LOST_S}
         who = watch.identities()
-        unknown = {tid for tid, (match, _) in who.items() if match.person_id is None}
+        known = {tid for tid, (match, _) in who.items() if match.person_id is not None}
+        unknown = {tid for tid, (match, votes) in who.items() if match.person_id is None and votes >= MIN_VOTES}
         if self.track_id is not None and self.track_id not in people:
-            self._pick_up(now, people, who)
+            self._pick_up(now, people, known)
         if self.track_id is not None:
             why = ("lost them" if self.track_id not in people and now - self._last.last_seen > SEARCH_S
-                   else "they are known after all" if self.track_id in who and self.track_id not in unknown
+                   else "they are known after all" if self.track_id in known
                    else "shadowed long enough" if now - self.since > MAX_SHADOW_S else None)
             if why is not None:
                 log.info("%s: stops shadowing %s (%s)", self.robot_id, self.track_id, why)
@@ -93,13 +98,12 @@ class Shadow:
             self._intent.face = person  # keep facing them between re-aims
         return self._intent
 
-    def _pick_up(self, now: float, people: dict[str, Track], who: dict) -> None:
+    def _pick_up(self, now: float, people: dict[str, Track], known: set[str]) -> None:
         """The shadowed track is gone (out of sight for a moment, behind a machine): carry on
         with a person track near where they should be now that nobody has named a known person."""
         guess = _ahead(self._last, now)
         near = [t for tid, t in people.items() if tid not in self._done and t.first_seen >= self._last.first_seen
-                and not (tid in who and who[tid][0].person_id is not None)
-                and math.dist(t.position, guess) <= PICK_UP_M]
+                and tid not in known and math.dist(t.position, guess) <= PICK_UP_M]
         if near:
             self._done.add(self.track_id)
             self.track_id = min(near, key=lambda t: math.dist(t.position, guess)).track_id

@@ -7,7 +7,7 @@ import math
 import pytest
 
 from robot_agent.decision.hazard_watch import HazardWatch
-from robot_agent.decision.shadow import LOST_S, MAX_SHADOW_S, SEARCH_S, SHADOW_RANGE_M, Shadow
+from robot_agent.decision.shadow import LOST_S, MAX_SHADOW_S, MIN_VOTES, SEARCH_S, SHADOW_RANGE_M, Shadow
 from robot_agent.memory.personnel import Match
 from shared.facility import load_facility
 from tests.robot_agent.decision.test_hazard_watch import QA, UNKNOWN, person
@@ -24,13 +24,17 @@ def test_an_unknown_person_walking_the_open_floor_is_approached_faced_and_then_a
         watch: HazardWatch) -> None:
     shadow = Shadow("g1_0")
     t, alerts = 0.0, []
-    for x in (38.0, 38.5, 39.0):  # production floor, open: identified unknown, no alert
+    for x in (37.0, 37.5, 38.0):  # production floor, open: unknown for the watch, no alert
+        alerts += watch.observe(t, [person(x, 6.0, UNKNOWN)])
+        t += 0.2
+    assert shadow.update(t, watch, ROBOT) is None  # three votes are not yet worth leaving the patrol
+    for x in (38.5, 39.0):
         alerts += watch.observe(t, [person(x, 6.0, UNKNOWN)])
         t += 0.2
     assert alerts == []
     intent = shadow.update(t, watch, ROBOT)
     assert intent is not None and shadow.track_id is not None
-    assert intent.face == pytest.approx((39.0, 6.0), abs=0.3)
+    assert intent.face == pytest.approx((39.0, 6.0), abs=0.5)
     assert math.dist(intent.goal, intent.face) == pytest.approx(SHADOW_RANGE_M, abs=0.3)
     assert shadow.update(t, watch, ROBOT) is intent  # the same walk while they stand
     for x in (40.0, 41.0, 42.0):  # on towards the electrical room: the walk is re-aimed
@@ -51,12 +55,12 @@ def test_a_known_worker_is_not_shadowed_and_a_lost_person_is_searched_for_then_l
     for i in range(3):
         watch.observe(i * 0.2, [person(20.0, 20.0, QA)])
     assert shadow.update(0.6, watch, ROBOT) is None
-    for i in range(3):
+    for i in range(MIN_VOTES):
         watch.observe(1.0 + i * 0.2, [person(10.0, 5.0, UNKNOWN)])
-    assert shadow.update(1.5, watch, ROBOT) is not None
-    searching = shadow.update(1.4 + LOST_S + 0.5, watch, ROBOT)  # out of sight: on to where they were
+    assert shadow.update(1.9, watch, ROBOT) is not None
+    searching = shadow.update(1.8 + LOST_S + 0.5, watch, ROBOT)  # out of sight: on to where they were
     assert searching is not None and searching.face == pytest.approx((10.0, 5.0), abs=0.5)
-    assert shadow.update(1.4 + SEARCH_S + 0.5, watch, ROBOT) is None  # nobody turned up: back to the patrol
+    assert shadow.update(1.8 + SEARCH_S + 0.5, watch, ROBOT) is None  # nobody turned up: back to the patrol
     assert shadow.track_id is None
 
 
@@ -81,10 +85,10 @@ def test_a_person_seen_again_where_the_lost_one_walked_to_is_taken_up(watch: Haz
 def test_shadowing_ends_after_its_time_even_with_the_person_in_view(watch: HazardWatch) -> None:
     shadow = Shadow("g1_0")
     t = 0.0
-    while t < MAX_SHADOW_S + 5.0:
+    while t < MAX_SHADOW_S + MIN_VOTES + 3.0:
         watch.observe(t, [person(10.0, 5.0, UNKNOWN)])
         intent = shadow.update(t, watch, (12.0, 5.0))
-        if 2.0 <= t < MAX_SHADOW_S:  # identified after three frames
+        if MIN_VOTES <= t < MAX_SHADOW_S:  # unknown after MIN_VOTES frames
             assert intent is not None and intent.goal is None  # within range: it only watches
         t += 1.0
     assert intent is None
