@@ -1,10 +1,13 @@
-"""`python -m robot_agent.perception.tune_postprocess`: sweep the detector's smoke post-processing.
+"""`python -m bench.tune_postprocess`: sweep the detector's smoke post-processing.
 
 The net's per-pixel probabilities are computed once per validation frame; each setting of the
 smoke threshold, closing, minimum area, minimum peak confidence and top-strip drop then only
 re-runs `FireSmokeDetector.detections` and scores it with `fleet.scoring` (instance matching as
 in `fleet.evaluate detection`). Prints the current defaults' score and the best settings by
 smoke F1. Tune on validation seeds, never on the held-out ones the benchmark reports.
+
+It lives in bench/ because it joins the agent's detector and the simulator's scorer, two wings
+that never import each other (tests/test_wing_boundaries.py). Run it from the repository root.
 """
 
 from __future__ import annotations
@@ -51,7 +54,7 @@ def score(detector: FireSmokeDetector, config: DetectorConfig, labels: list[dict
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m robot_agent.perception.tune_postprocess",
+    p = argparse.ArgumentParser(prog="python -m bench.tune_postprocess",
                                 description=__doc__.splitlines()[0])
     p.add_argument("--data", required=True, type=Path, help="a validation detection data set (fleet.dataset)")
     p.add_argument("--detector", type=Path, default=DEFAULT_WEIGHTS, help="the ONNX net (default: the committed one)")

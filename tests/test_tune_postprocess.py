@@ -9,7 +9,7 @@ import pytest
 
 from fleet.dataset import render_detection
 from robot_agent.perception.fire_smoke import DetectorConfig
-from robot_agent.perception.tune_postprocess import GRID, main, smoke_setting
+from bench.tune_postprocess import GRID, main, smoke_setting
 
 
 def test_the_sweep_ranks_settings_and_cannot_do_worse_than_the_defaults(
