@@ -64,8 +64,9 @@ class Shadow:
 
     def update(self, now: float, watch: HazardWatch, xy: tuple[float, float]) -> Intent | None:
         """What the legs should do to keep the person in sight from `xy`; None: nobody to shadow."""
-        people = {t.track_id: t for t in watch.tracker.tracks(include_tentative=True)
-                  if t.kind == "person" and now - t.last_seen <= LOST_S}
+        tracks = watch.tracker.tracks(include_tentative=True)
+        self._done &= {t.track_id for t in tracks}  # a dropped track never comes back: forget it
+        people = {t.track_id: t for t in tracks if t.kind == "person" and now - t.last_seen <= LOST_S}
         who = watch.identities()
         known = {tid for tid, (match, _) in who.items() if match.person_id is not None}
         unknown = {tid for tid, (match, votes) in who.items() if match.person_id is None and votes >= MIN_VOTES}

@@ -141,8 +141,12 @@ def _follow(h: History, now: float, person: Mapping[str, Any], robot: list[float
     return Wait(f"Keep tracking them; look again in {RECHECK_S:g} s.", RECHECK_S)
 
 
-def _perimeter(tid: str, thought: str) -> Call:
-    return Call(thought, ALERT, {"to": "perimeter", "track_id": tid, "text": "intruder position update"})
+def _perimeter(tid: str, thought: str, last_seen: XY | None = None) -> Call:
+    """Fence them in: by their live track, or where they were `last_seen` once it is gone."""
+    if last_seen is None:
+        return Call(thought, ALERT, {"to": "perimeter", "track_id": tid, "text": "intruder position update"})
+    return Call(thought, ALERT, {"to": "perimeter", "track_id": tid, "x": last_seen[0], "y": last_seen[1],
+                                 "text": "intruder out of sight"})
 
 
 def _lost(h: History, inc: Incident, seen: list[tuple[float, Mapping[str, Any]]], now: float,
@@ -157,9 +161,8 @@ def _lost(h: History, inc: Incident, seen: list[tuple[float, Mapping[str, Any]]]
                         {"to": "security", "text": f"Intruder last seen at {fmt(last_xy)}; the robot lost them."})
         return Finish(f"Lost the person for {now - last_t:.0f} s; security knows.", "handed_over")
     if last is not None and not h.succeeded(ALERT, to="perimeter"):
-        return Call(f"Out of sight since {fmt(last_xy)}: ask the control center for a perimeter there.", ALERT,
-                    {"to": "perimeter", "track_id": last["track_id"], "x": last_xy[0], "y": last_xy[1],
-                     "text": "intruder out of sight"})
+        return _perimeter(last["track_id"], f"Out of sight since {fmt(last_xy)}: ask the control center for a "
+                                            "perimeter there.", last_xy)
     if not h.tried(ALERT, to="security"):
         return Call("Alert human security: an intruder, out of sight for now.", ALERT,
                     {"to": "security", "text": f"Intruder last seen at {fmt(last_xy)}, out of sight; the robot "
