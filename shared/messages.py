@@ -29,6 +29,23 @@ def check_id(value: str, what: str) -> None:
         raise ValueError(f"{what} {value!r} must match {ID_PATTERN.pattern}")
 
 
+ROTATION_TOLERANCE = 1e-3
+"""How far a camera rotation's R R^T may stray from the identity (float32 poses pass easily)."""
+
+
+def check_rotation(r: tuple[float, ...], what: str) -> None:
+    """Raise ValueError unless row-major `r` is a proper rotation: orthonormal, determinant +1."""
+    rows = [r[0:3], r[3:6], r[6:9]]
+    for i in range(3):
+        for j in range(3):
+            dot = sum(a * b for a, b in zip(rows[i], rows[j]))
+            if abs(dot - (i == j)) > ROTATION_TOLERANCE:
+                raise ValueError(f"{what} is not a rotation: rows {i} and {j} have dot product {dot:.4g}")
+    (a, b, c), (d, e, f), (g, h, k) = rows
+    if a * (e * k - f * h) - b * (d * k - f * g) + c * (d * h - e * g) < 0:
+        raise ValueError(f"{what} is a reflection, not a rotation")
+
+
 @message
 class Pose2D:
     """A planar pose.
@@ -224,6 +241,7 @@ class RgbdFrame:
 
     def __post_init__(self) -> None:
         check_id(self.robot_id, "robot_id")
+        check_rotation(self.camera_rotation, "camera_rotation")
 
 
 @message(since=2)
@@ -492,6 +510,7 @@ class ThermalFrame:
 
     def __post_init__(self) -> None:
         check_id(self.robot_id, "robot_id")
+        check_rotation(self.camera_rotation, "camera_rotation")
         expected = 2 * self.intrinsics.width * self.intrinsics.height
         if len(self.centikelvin) != expected:
             raise ValueError(f"centikelvin holds {len(self.centikelvin)} bytes, expected {expected}")

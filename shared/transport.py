@@ -158,11 +158,17 @@ class DropCounter:
 
 def typed_handler(
     cls: type[M], handler: Callable[[str, M], None], drops: DropCounter
-) -> Callable[[zenoh.Sample], None]:
+) -> zenoh.handlers.Callback:
     """Wrap `handler(key, message)` as a zenoh callback that decodes and validates `cls`.
 
     A payload that fails validation is counted in `drops`, logged and dropped; it never
     reaches the handler and never raises into zenoh.
+
+    The callback runs on zenoh's receiving thread, not on a Python thread of its own (zenoh's
+    default), so the messages of every such subscriber reach their handlers in the order they
+    arrived, across keys: a sync run relies on it (whatever a participant sent before its
+    TickDone is in before the next ClockTick). Handlers must therefore be quick and never
+    block: they decode, check and enqueue.
     """
 
     def on_sample(sample: zenoh.Sample) -> None:
@@ -174,7 +180,7 @@ def typed_handler(
             return
         handler(key, msg)
 
-    return on_sample
+    return zenoh.handlers.Callback(on_sample, indirect=False)
 
 
 BLOCK = zenoh.CongestionControl.BLOCK

@@ -26,8 +26,6 @@ def back_project(frame: RgbdFrame, u: float, v: float, z: float) -> tuple[float,
     """Facility-frame point of pixel (u, v) at depth z metres: camera pose x Z K^-1 [u v 1]."""
     rotation = np.asarray(frame.camera_rotation, dtype=np.float64).reshape(3, 3)
     position = np.asarray(frame.camera_position, dtype=np.float64)
-    if not (np.isfinite(position).all() and np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-3)):
-        raise ValueError(f"camera pose of {frame.robot_id} is not a finite position and a rotation")
     k = frame.intrinsics
     camera = np.array([(u - k.cx) / k.fx * z, (v - k.cy) / k.fy * z, z])
     world = rotation @ camera + position

@@ -129,3 +129,40 @@ def test_large_payloads_from_another_process_leave_no_shared_memory_pool_behind(
     # zenoh's default would map (and lock) the sender's whole 16 MiB pool here for good.
     assert _locked_growth_receiving(shared_memory=True) >= 8 * 1024  # the measure sees it when it happens
     assert _locked_growth_receiving(shared_memory=False) < 1024
+
+
+def test_typed_handlers_see_messages_in_arrival_order_across_keys() -> None:
+    """What a sync participant sends before its TickDone reaches a peer before the next tick.
+
+    The data handler is slower than the tick handler, as an agent's decoding of a task is
+    slower than that of a ClockTick: with zenoh's default delivery (a Python thread per
+    subscriber) most ticks overtake their data; typed handlers must keep the arrival order.
+    """
+    keys = Keys()
+    seen: list[tuple[str, float]] = []
+
+    def on(kind: str, slow: bool):
+        def handle(_key: str, msg: VelocityCommand) -> None:
+            if slow:
+                time.sleep(0.0005)
+            seen.append((kind, msg.stamp))
+        return typed_handler(VelocityCommand, handle, DropCounter())
+
+    n = 200
+    with router() as ep, \
+            open_session(TransportConfig(mode="client", connect=(ep,))) as receiver, \
+            open_session(TransportConfig(mode="client", connect=(ep,))) as sender:
+        receiver.declare_subscriber(keys.task("g1_0"), on("data", slow=True))
+        receiver.declare_subscriber(keys.clock, on("tick", slow=False))
+        data, tick = sender.declare_publisher(keys.task("g1_0")), sender.declare_publisher(keys.clock)
+        assert wait_matched([data, tick], timeout=30)
+        for i in range(n):
+            msg = encode(VelocityCommand(robot_id="g1_0", stamp=float(i), twist=Twist2D()))
+            data.put(msg)
+            tick.put(msg)
+            time.sleep(0.001)
+        deadline = time.monotonic() + 30
+        while len(seen) < 2 * n and time.monotonic() < deadline:
+            time.sleep(0.05)
+    assert len(seen) == 2 * n
+    assert seen == [(kind, float(i)) for i in range(n) for kind in ("data", "tick")]
