@@ -56,24 +56,26 @@ def score(detector: FireSmokeDetector, config: DetectorConfig, labels: list[dict
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m bench.tune_postprocess",
                                 description=__doc__.splitlines()[0])
-    p.add_argument("--data", required=True, type=Path, help="a validation detection data set (fleet.dataset)")
+    p.add_argument("--data", required=True, type=Path, nargs="+",
+                   help="validation detection data sets (fleet.dataset), scored together")
     p.add_argument("--detector", type=Path, default=DEFAULT_WEIGHTS, help="the ONNX net (default: the committed one)")
     p.add_argument("--top", type=int, default=10, metavar="N", help="best settings to print")
     a = p.parse_args(argv)
     if not a.detector.is_file():
         p.error(f"--detector {a.detector} is not a file")
     try:
-        ds = Dataset(a.data, "detection")
+        sets = [Dataset(d, "detection") for d in a.data]
     except (OSError, ValueError) as exc:
         p.error(f"--data: {exc}")
     detector = FireSmokeDetector(a.detector)
-    probs = [detector.probabilities(ds.arrays["rgb"][i]) for i in tqdm(range(len(ds)), desc="probabilities",
-                                                                       unit="frame")]
+    frames = [(ds.labels[i], ds.arrays["rgb"], i) for ds in sets for i in range(len(ds))]
+    labels = [label for label, _, _ in frames]
+    probs = [detector.probabilities(rgb[i]) for _, rgb, i in tqdm(frames, desc="probabilities", unit="frame")]
     base = DetectorConfig()
-    print(json.dumps({"defaults": score(detector, base, ds.labels, probs)}), flush=True)
+    print(json.dumps({"defaults": score(detector, base, labels, probs)}), flush=True)
     rows = []
     for values in tqdm(list(itertools.product(*GRID.values())), desc="settings", unit="setting"):
-        s = score(detector, smoke_setting(base, *values), ds.labels, probs)
+        s = score(detector, smoke_setting(base, *values), labels, probs)
         rows.append((s["smoke"]["f1"], dict(zip(GRID, values)), s))
     rows.sort(key=lambda r: -r[0])
     for _, setting, s in rows[:a.top]:

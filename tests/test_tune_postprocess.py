@@ -1,4 +1,4 @@
-"""The smoke post-processing sweep on a small rendered set: the defaults are one of its settings."""
+"""The smoke post-processing sweep on small rendered sets: the defaults are one of its settings."""
 
 from __future__ import annotations
 
@@ -14,8 +14,9 @@ from bench.tune_postprocess import GRID, main, smoke_setting
 
 def test_the_sweep_ranks_settings_and_cannot_do_worse_than_the_defaults(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    render_detection([3, 4], 12, tmp_path / "val", progress=False)
-    assert main(["--data", str(tmp_path / "val"), "--top", "5"]) == 0
+    render_detection([3], 6, tmp_path / "aimed", progress=False)
+    render_detection([4], 6, tmp_path / "patrol", progress=False, patrol_views=True)
+    assert main(["--data", str(tmp_path / "aimed"), str(tmp_path / "patrol"), "--top", "5"]) == 0
     lines = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     defaults, best = lines[0]["defaults"], lines[1:]
     assert len(best) == 5

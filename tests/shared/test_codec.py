@@ -53,6 +53,9 @@ def _message_strategy(cls: type) -> st.SearchStrategy:
         if f.name in ENUMERATED:
             fields[f.name] = st.sampled_from(ENUMERATED[f.name])
             continue
+        if f.name == "camera_rotation":
+            fields[f.name] = _unit_quaternions().map(_rotation_matrix)
+            continue
         fields[f.name] = _strategy(hints[f.name], f.metadata.get("bounds"))
     if cls is messages.ThermalFrame:  # the pixel buffer's size follows the intrinsics
         small = st.builds(messages.CameraIntrinsics, width=st.integers(1, 64), height=st.integers(1, 64),
@@ -62,6 +65,19 @@ def _message_strategy(cls: type) -> st.SearchStrategy:
     if cls in (messages.LowState, messages.LowCmd):
         return _low_level_strategy(cls)
     return st.builds(cls, **fields)
+
+
+def _unit_quaternions() -> st.SearchStrategy:
+    return st.tuples(*(st.floats(-1.0, 1.0) for _ in range(4))).filter(
+        lambda v: sum(c * c for c in v) > 0.01).map(lambda v: tuple(c / sum(x * x for x in v) ** 0.5 for c in v))
+
+
+def _rotation_matrix(q: tuple[float, ...]) -> tuple[float, ...]:
+    """Row-major 3x3 rotation of unit quaternion (w, x, y, z): what a camera pose carries."""
+    w, x, y, z = q
+    return (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
 
 
 def _joints(lo: float, hi: float) -> st.SearchStrategy:
@@ -76,8 +92,7 @@ def _low_level_strategy(cls: type) -> st.SearchStrategy:
         targets = st.tuples(*(st.floats(lo, hi) for lo, hi in G1_JOINT_RANGES))
         return st.builds(cls, robot_id=robot, stamp=stamp, q=targets, kp=_joints(0.0, messages.LOW_MAX_KP),
                          kd=_joints(0.0, messages.LOW_MAX_KD))
-    quat = st.tuples(*(st.floats(-1.0, 1.0) for _ in range(4))).filter(
-        lambda v: sum(c * c for c in v) > 0.01).map(lambda v: tuple(c / sum(x * x for x in v) ** 0.5 for c in v))
+    quat = _unit_quaternions()
     gyro = st.tuples(*(st.floats(-messages.LOW_MAX_QD, messages.LOW_MAX_QD) for _ in range(3)))
     return st.builds(cls, robot_id=robot, stamp=stamp, q=_joints(-messages.LOW_MAX_Q, messages.LOW_MAX_Q),
                      qd=_joints(-messages.LOW_MAX_QD, messages.LOW_MAX_QD), imu_quat=quat, imu_gyro=gyro)
