@@ -8,7 +8,7 @@ apparent temperature the sensor reports with its scene emissivity set to 1,
 
     T_app^4 = eps T^4 + (1 - eps) T_refl^4          (kelvin; T_refl = ambient)
 
-The ceiling, like any pixel that sees nothing, reads ambient. Smoke is not drawn in
+Pixels that see nothing (above the walls) read ambient (the ceiling). Smoke is not drawn in
 the segmentation image (long-wave infrared sees through it): each smoke puff in view and not
 hidden behind a static geom (mj_ray) blends its temperature into a disc with a small
 opacity. Gaussian noise (NETD 50 mK) comes from a seeded generator, so sync runs repeat.
