@@ -8,7 +8,7 @@ Collision bits (contype / conaffinity). MuJoCo collides geoms a and b when
 `(contype_a & conaffinity_b) or (contype_b & conaffinity_a)`:
   - static world geoms (floor, walls, equipment, pipes, valves): contype = conaffinity = 1;
   - robot i's collidable geoms: contype = bit i+1, conaffinity = 1 | every other robot's bit;
-  - decals (zones, checkpoints) and the ceiling: 0 / 0.
+  - decals (zones, checkpoints): 0 / 0.
 So a robot touches the world and the other robots but never itself, which lets the kinematic
 backend detect robot-robot penetration from MuJoCo's contacts alone. That caps a world at
 MAX_ROBOTS robots (one contype bit each).
@@ -27,7 +27,7 @@ import numpy as np
 import numpy.typing as npt
 
 from fleet.hazards.pipes import pipe_segments
-from fleet.hazards.render import CEILING, add_hazard_bodies
+from fleet.hazards.render import add_hazard_bodies
 from fleet.robot_model import attach_g1, find_root_body, load_g1_spec
 from shared.facility import Equipment, Facility, Pipe, Zone
 from shared.g1 import G1_BODY_RADIUS, G1_FREE_JOINT_NAME, G1_JOINT_NAMES
@@ -171,7 +171,6 @@ def build_world(
     _add_visual_settings(spec)
     _add_floor(spec, facility)
     _add_walls(spec, facility)
-    _add_ceiling(spec, facility)
     for e in facility.equipment:
         _add_equipment(spec, e)
     for p in facility.pipes:
@@ -287,32 +286,21 @@ def _add_visual_settings(spec: mujoco.MjSpec) -> None:
     spec.visual.rgba.haze = [0.15, 0.17, 0.2, 1.0]
 
 
-def _checker_material(spec: mujoco.MjSpec, name: str, rgb1: list[float], rgb2: list[float], markrgb: list[float],
-                      square_m: float, **material: float) -> str:
-    """A material of `square_m` checker squares with marked edges, laid out in world units."""
-    spec.add_texture(
-        name=name, type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
-        width=64, height=64, rgb1=rgb1, rgb2=rgb2, mark=mujoco.mjtMark.mjMARK_EDGE, markrgb=markrgb)
-    # The checker texture holds 2x2 squares, so 1 / (2 square_m) repeats per metre.
-    repeat = 1.0 / (2.0 * square_m)
-    mat = spec.add_material(name=name, texuniform=True, texrepeat=[repeat, repeat], reflectance=0.0, **material)
-    mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = name
-    return name
-
-
-def _spanning(facility: Facility, z: float, half_thickness: float) -> dict[str, list[float]]:
-    """pos and size of a slab over the whole plant at height z, 2 m beyond its bounds."""
-    xmin, ymin, xmax, ymax = facility.bounds
-    margin = 2.0
-    return {"pos": [(xmin + xmax) / 2, (ymin + ymax) / 2, z],
-            "size": [(xmax - xmin) / 2 + margin, (ymax - ymin) / 2 + margin, half_thickness]}
-
-
 def _add_floor(spec: mujoco.MjSpec, facility: Facility) -> None:
-    material = _checker_material(spec, "floor_grid", [0.32, 0.33, 0.35], [0.42, 0.43, 0.45], [0.6, 0.6, 0.55],
-                                 square_m=1.0)
-    _static(spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, material=material,
-                                    **_spanning(facility, 0.0, 0.1)))
+    xmin, ymin, xmax, ymax = facility.bounds
+    spec.add_texture(
+        name="floor_grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=64, height=64,
+        rgb1=[0.32, 0.33, 0.35], rgb2=[0.42, 0.43, 0.45],
+        mark=mujoco.mjtMark.mjMARK_EDGE, markrgb=[0.6, 0.6, 0.55])
+    mat = spec.add_material(name="floor_grid", texuniform=True, texrepeat=[0.5, 0.5], reflectance=0.0)
+    # The checker texture holds 2x2 squares, so half a repeat per metre gives 1 m squares.
+    mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "floor_grid"
+    margin = 2.0
+    _static(spec.worldbody.add_geom(
+        name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, material="floor_grid",
+        pos=[(xmin + xmax) / 2, (ymin + ymax) / 2, 0.0],
+        size=[(xmax - xmin) / 2 + margin, (ymax - ymin) / 2 + margin, 0.1]))
 
 
 def _add_walls(spec: mujoco.MjSpec, facility: Facility) -> None:
@@ -326,17 +314,6 @@ def _add_walls(spec: mujoco.MjSpec, facility: Facility) -> None:
             pos=[(x0 + x1) / 2, (y0 + y1) / 2, w.height / 2],
             quat=_yaw_quat(math.atan2(y1 - y0, x1 - x0)),
             size=[length / 2 + w.thickness / 2, w.thickness / 2, w.height / 2]))
-
-
-def _add_ceiling(spec: mujoco.MjSpec, facility: Facility) -> None:
-    # The roof the smoke spreads under (CEILING). Without it the cameras saw the black void above
-    # the walls and through doorways, and the detector called it smoke. Its panels glow a little:
-    # the lights shine down, so only emission shows the underside, lighter than any smoke.
-    material = _checker_material(spec, "ceiling_panels", [0.74, 0.75, 0.76], [0.70, 0.71, 0.72], [0.5, 0.5, 0.5],
-                                 square_m=2.0, emission=0.6, specular=0.0)
-    ceiling = spec.worldbody.add_geom(name="ceiling", type=mujoco.mjtGeom.mjGEOM_BOX, material=material,
-                                      **_spanning(facility, CEILING + 0.05, 0.05))
-    ceiling.contype = ceiling.conaffinity = 0  # seen, never touched: out of reach, and no contact tests
 
 
 def kind_rgba(kind: str) -> tuple[float, float, float, float]:

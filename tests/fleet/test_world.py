@@ -8,7 +8,6 @@ import mujoco
 import numpy as np
 import pytest
 
-from fleet.hazards.render import CEILING
 from fleet.world import MAX_ROBOTS, WORLD_BIT, build_world, spawn_poses, triangulate
 from shared.facility import load_facility, parse_facility
 from shared.g1 import G1_BODY_RADIUS, G1_JOINT_NAMES
@@ -76,22 +75,6 @@ def test_obstacles_are_walls_equipment_pipes_and_valves_not_floor_or_decals(plan
         assert g not in obstacles and m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0
     for g in obstacles:
         assert m.geom_contype[g] == WORLD_BIT and m.geom_conaffinity[g] == WORLD_BIT
-
-
-def test_a_ceiling_closes_the_plant_at_the_smoke_ceiling_and_is_never_touched(plant) -> None:
-    facility = load_facility("default")
-    m, d = plant.model, mujoco.MjData(plant.model)
-    mujoco.mj_forward(m, d)
-    ceiling = _geom(m, "ceiling")
-    assert m.geom_contype[ceiling] == 0 and m.geom_conaffinity[ceiling] == 0
-    assert ceiling not in set(plant.index.obstacle_geom_ids.tolist())
-    xmin, ymin, xmax, ymax = facility.bounds
-    hit = np.zeros(1, dtype=np.int32)
-    for x, y in [(xmin + 0.5, ymin + 0.5), (xmax - 0.5, ymax - 0.5), ((xmin + xmax) / 2, (ymin + ymax) / 2)]:
-        # Straight up from 2 m, the first thing a ray meets is the ceiling's underside at CEILING.
-        dist = mujoco.mj_ray(m, d, np.array([x, y, 2.0]), np.array([0.0, 0.0, 1.0]), None, 1, -1, hit)
-        assert hit[0] == ceiling and dist == pytest.approx(CEILING - 2.0, abs=1e-6), (x, y)
-    assert CEILING >= max(w.height for w in facility.walls)  # the walls reach up to it, not through it
 
 
 def test_elevated_equipment_and_pipes_sit_at_their_height(plant) -> None:
