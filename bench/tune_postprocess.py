@@ -68,9 +68,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (OSError, ValueError) as exc:
         p.error(f"--data: {exc}")
     detector = FireSmokeDetector(a.detector)
-    frames = [(ds.labels[i], ds.arrays["rgb"], i) for ds in sets for i in range(len(ds))]
-    labels = [label for label, _, _ in frames]
-    probs = [detector.probabilities(rgb[i]) for _, rgb, i in tqdm(frames, desc="probabilities", unit="frame")]
+    labels = [label for ds in sets for label in ds.labels]
+    images = [rgb for ds in sets for rgb in ds.arrays["rgb"]]
+    probs = [detector.probabilities(rgb) for rgb in tqdm(images, desc="probabilities", unit="frame")]
     base = DetectorConfig()
     print(json.dumps({"defaults": score(detector, base, labels, probs)}), flush=True)
     rows = []

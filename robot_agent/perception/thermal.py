@@ -2,7 +2,8 @@
 
 * `decode_frame`: a `shared.messages.ThermalFrame` (little-endian uint16 centikelvin, the
   Lepton's TLinear output) to a float32 (H, W) degC image, validated: wrong sizes, a
-  non-finite or non-orthonormal camera pose, and absurd temperatures raise ThermalFrameError.
+  non-finite camera pose, and absurd temperatures raise ThermalFrameError (the rotation is
+  a rotation by construction: `ThermalFrame` refuses any other).
 * `anomaly`: baseline comparison, dT(x, y) = T_current - T_baseline, the warning mask
   dT > tau_warning (15 degC by default), its largest blob's bounding box.
 * `pipe_profile`: temperatures sampled along a pipe's 3D polyline (at the pipe's height),
@@ -81,9 +82,6 @@ def decode_frame(frame: ThermalFrame, expected_size: tuple[int, int] | None = No
     pose = np.array(tuple(frame.camera_position) + tuple(frame.camera_rotation), dtype=float)
     if pose.shape != (12,) or not np.all(np.isfinite(pose)):
         raise ThermalFrameError(f"frame of {frame.robot_id}: non-finite or malformed camera pose")
-    r = pose[3:].reshape(3, 3)
-    if not np.allclose(r @ r.T, np.eye(3), atol=1e-3):
-        raise ThermalFrameError(f"frame of {frame.robot_id}: camera rotation is not orthonormal")
     if not all(math.isfinite(v) and v > 0 for v in (k.fx, k.fy)):
         raise ThermalFrameError(f"frame of {frame.robot_id}: focal lengths {k.fx}, {k.fy}")
     ck = np.frombuffer(frame.centikelvin, dtype="<u2").reshape(h, w)
