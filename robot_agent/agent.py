@@ -41,9 +41,10 @@ from robot_agent.memory.baselines import BaselineStore
 from robot_agent.memory.personnel import PersonnelDatabase
 from robot_agent.perception.depth import DepthDecodeError, obstacle_points
 from robot_agent.perception.fire_smoke import FireSmokeDetector
-from robot_agent.perception.pipeline import FrameError, Perception, Sighting
+from robot_agent.perception.pipeline import FrameError, Perception, Sighting, with_thermal_fires
 from robot_agent.perception.reid import ReidEncoder
 from robot_agent.perception.thermal import ThermalFrameError
+from robot_agent.perception.thermal_fire import ThermalFireFinder
 from robot_agent.perception.yolo_onnx import YoloOnnxDetector
 from robot_agent.planning.mppi import MPPI, MPPIConfig
 from robot_agent.planning.navigator import Navigator
@@ -70,6 +71,9 @@ on without it makes the run depend on the machine's load, so only a simulator th
 get here (on a loaded 2-core machine a frame has taken over 5 s)."""
 THERMAL_MAX_AGE_S = 0.5
 """A thermal frame older than this at a checkpoint was taken elsewhere."""
+THERMAL_PAIR_S = 0.15
+"""A thermal frame this near an RGB-D frame's stamp looks where it looked: its fires join that
+frame's sightings (the thermal camera runs at about twice the RGB-D rate)."""
 LISTENER_WAIT_S = 10.0
 """Sync mode: how long to wait for the control center's subscription before joining the ticks."""
 AT_CHECKPOINT_M = 1.0
@@ -263,7 +267,7 @@ class Agent:
             if config.personnel_db is not None:
                 self._personnel = PersonnelDatabase(config.personnel_db, encoder)
             detector = YoloOnnxDetector(config.yolo_onnx) if config.yolo_onnx else FireSmokeDetector()
-            self.perception = Perception(detector, encoder, self._personnel)
+            self.perception = Perception(detector, encoder, self._personnel, thermal_fires=ThermalFireFinder(facility))
         state_dir = Path(config.state_dir) if config.state_dir else default_state_dir(rid)
         self.thermal_watch = ThermalWatch(facility, BaselineStore(state_dir / "baselines"))
         self.now = 0.0
@@ -397,6 +401,12 @@ class Agent:
         except FrameError as exc:
             self.drops.drop(self.keys.sensor(self.config.robot_id, "rgbd"), exc)
             return None
+        thermal = self._inbox.thermal
+        if thermal is not None and abs(thermal.stamp - frame.stamp) <= THERMAL_PAIR_S:
+            try:
+                sightings = with_thermal_fires(sightings, self.perception.thermal(thermal))
+            except ThermalFrameError as exc:
+                self.drops.drop(self.keys.sensor(self.config.robot_id, "thermal"), exc)
         peers = list(self._inbox.fleet(now, self.config.robot_id).values())
         sightings = [s for s in sightings if not _is_peer(s, peers)]
         for a in self.watch.observe(now, sightings):

@@ -4,7 +4,8 @@ Sightings of each frame feed world-frame tracks (`understanding.tracks`); a haza
 once its track is confirmed (three hits in five frames: one noisy frame alerts nobody):
 
 * fire: with its severity S_fire and the four-stage model's stage; alerted again when the
-  stage rises (growth to fully developed is news to an operator);
+  stage rises (growth to fully developed is news to an operator). A fire the thermal camera
+  placed is heat to the model: incipient while its flame is too small to count as seen;
 * smoke with no fire track within `SMOKE_FIRE_RADIUS_M`: smoke from a fire out of sight;
 * a person the personnel database does not know, or knows but the zone's access rule
   excludes at this hour (`perception.access`: restricted zone, time not allowed, not
@@ -100,7 +101,8 @@ class HazardWatch:
             near = [s for s in smoke.values() if _dist(s.position, t.position) <= SMOKE_FIRE_RADIUS_M]
             s_smoke = max((float(s.attributes.get("severity", 0.0)) for s in near), default=0.0)
             stage = self._stages.setdefault(t.track_id, FireStageEstimator()).observe(
-                now, min(float(t.attributes.get("severity", 0.0)), 1.0), min(s_smoke, 1.0))
+                now, min(float(t.attributes.get("severity", 0.0)), 1.0), min(s_smoke, 1.0),
+                heat=bool(t.attributes.get("heat", False)))
             self.fire_stages[t.track_id] = stage
             alerts += self._maybe("fire", t, now, stage.number, _fire_summary(t, stage))
         for t in smoke.values():
@@ -161,6 +163,8 @@ def _attributes(s: Sighting) -> dict:
     out: dict = {"severity": s.severity, "confidence": s.detection.confidence, "z": s.world[2] if s.world else 0.0}
     if s.density:
         out["density"] = s.density
+    if s.heat:
+        out["heat"] = 1.0
     if s.match is not None:
         out.update(person_id=s.match.person_id, similarity=s.match.similarity, role=s.match.role,
                    authorized=s.match.authorized)

@@ -4,6 +4,10 @@
 fires and smoke with the paper's severity S = A_detection / A_frame x confidence (and the
 smoke's density), people with the personnel database's best match. Each sighting is placed
 in the facility frame from the depth of its own pixels (`localize_mask`), else of its box.
+
+`Perception.thermal(frame)` adds the fires the thermal camera sees (`perception.thermal_fire`:
+flames by their heat, placed on the facility map), and `with_thermal_fires` joins them to an
+RGB-D frame's sightings: one fire seen by both cameras is one sighting, the RGB one.
 """
 
 from __future__ import annotations
@@ -20,9 +24,11 @@ from robot_agent.perception.detection import DETECTION_KINDS, Detection, severit
 from robot_agent.perception.fire_smoke import FireSmokeDetector
 from robot_agent.perception.localize import floor_point, localize, localize_mask, mask_points
 from robot_agent.perception.reid import ReidEncoder
+from robot_agent.perception.thermal import decode_frame
+from robot_agent.perception.thermal_fire import ThermalFireFinder
 from robot_agent.perception.yolo_onnx import YoloOnnxDetector
 from shared.datasets import person_crop
-from shared.messages import RgbdFrame
+from shared.messages import RgbdFrame, ThermalFrame
 
 MATCH_THRESHOLD = 0.7
 """The paper's re-identification threshold on cosine similarity."""
@@ -38,6 +44,9 @@ person cut by the frame's edge (half a helmet, half a vest): until the robot see
 HEAD_ROOM = 0.15
 """Re-id also looks at each person's box raised by this share of its height (`_with_head_room`)
 and keeps the better match."""
+SAME_FIRE_M = 2.5
+"""A thermal fire this near an RGB fire sighting is that fire (a machine's half-diagonal and the
+RGB fix's error)."""
 
 
 class FrameError(ValueError):
@@ -51,7 +60,8 @@ class Sighting:
     severity: S for fire and smoke, 0 for people; density: "light", "medium" or "dense" for
     smoke, "" otherwise; world: facility-frame (x, y, z), None where the box had no depth;
     match: for people near enough to identify, the best personnel match (person_id None:
-    unknown), else None.
+    unknown), else None; heat: a fire the thermal camera found (its box is in the thermal
+    image), evidence of heat whatever the flame's size.
     """
 
     detection: Detection
@@ -59,6 +69,7 @@ class Sighting:
     density: str
     world: tuple[float, float, float] | None
     match: Match | None
+    heat: bool = False
 
     @property
     def kind(self) -> str:
@@ -107,13 +118,24 @@ class Perception:
     """
 
     def __init__(self, detector: FireSmokeDetector | YoloOnnxDetector, encoder: ReidEncoder | None = None,
-                 personnel: PersonnelDatabase | None = None, match_threshold: float = MATCH_THRESHOLD) -> None:
+                 personnel: PersonnelDatabase | None = None, match_threshold: float = MATCH_THRESHOLD,
+                 thermal_fires: ThermalFireFinder | None = None) -> None:
         if not 0.0 < match_threshold <= 1.0:
             raise ValueError(f"match threshold {match_threshold} outside (0, 1]")
         self.detector = detector
         self.encoder = encoder
         self.personnel = personnel
         self.match_threshold = match_threshold
+        self.thermal_fires = thermal_fires
+
+    def thermal(self, frame: ThermalFrame) -> list[Sighting]:
+        """The fires in a thermal frame; [] without a fire finder. ThermalFrameError for a bad frame."""
+        if self.thermal_fires is None:
+            return []
+        temp_c = decode_frame(frame)
+        fires = self.thermal_fires.find(temp_c, frame.intrinsics, frame.camera_position, frame.camera_rotation)
+        return [Sighting(Detection("fire", f.box, 1.0, f.pixels), f.severity, "", f.position, None, heat=True)
+                for f in fires]
 
     def rgbd(self, frame: RgbdFrame) -> list[Sighting]:
         """Every detection in the frame, measured; FrameError for images that do not decode."""
@@ -169,3 +191,10 @@ class Perception:
         embeddings = self.encoder.embed(crops)
         matches = [self.personnel.match(e, self.match_threshold) for e in embeddings]
         return {id(d): max(matches[2 * i: 2 * i + 2], key=lambda m: m.similarity) for i, d in enumerate(people)}
+
+
+def with_thermal_fires(sightings: list[Sighting], thermal: list[Sighting]) -> list[Sighting]:
+    """An RGB-D frame's sightings and the thermal fires that none of its placed fires is (SAME_FIRE_M)."""
+    placed = [s.world for s in sightings if s.kind == "fire" and s.world is not None]
+    return sightings + [t for t in thermal if t.world is not None
+                        and all(np.hypot(t.world[0] - w[0], t.world[1] - w[1]) > SAME_FIRE_M for w in placed)]

@@ -18,7 +18,8 @@ stage. Then act on what was found:
   come back within sight; the power is cut first where the agent is water;
 - the primary action unavailable: another system covering the zone; with none, isolate the
   power anyway and call emergency services; a blocked standoff: another standoff point;
-- then watch every 10 s until two looks in a row find no fire where it was.
+- then watch every 10 s until two looks in a row find no fire where it was, from the standoff
+  distance when the fire was found from farther than WATCH_RANGE_M (by its heat, across the plant).
 
 Smoke is placed metres off (it drifts, and depth reads the wall behind a thin plume): a flame
 seen within SOURCE_RADIUS_M of an alerted smoke is taken for its source, placed, and alerted as
@@ -61,6 +62,8 @@ is fed by something else, so it gets the suppression it was prepared for."""
 SMOKE_WATCH_S = 90.0
 """Smoke with no flame and no power to cut is handed to the operators after this long (its
 zone stays closed to the other robots while the response runs)."""
+WATCH_RANGE_M = 10.0
+"""A fire farther than this is watched from closer in (the detector's flames fade beyond it)."""
 CLEAR_WAIT_S = 60.0
 """Longest wait for other robots to leave the discharge zone; then the fire cannot wait longer."""
 CLEAR_POLL_S = 2.0
@@ -378,11 +381,14 @@ def wait_for_clear_zone(f: Fire, system: str, zone: str) -> Decision | None:
 
 
 def watch_closely(f: Fire) -> Decision | None:
-    """After the discharge, back within sight of the fire to see it go out."""
-    if not f.discharged:
+    """Within sight of the fire: after the discharge, to see it go out; before, when it was found
+    from afar (the thermal camera sees a flame across the plant, beyond where the RGB-D camera
+    can tell how it develops)."""
+    far = float(f.look.get("point", {}).get("distance_m") or 0.0) > WATCH_RANGE_M
+    if not (f.discharged or far):
         return None
-    move = standoff(f.h, f.here, float(f.spill["standoff_m"]), "Back to where I can watch it go out",
-                    keep_away=False)
+    why = "Back to where I can watch it go out" if f.discharged else "Close in to where I can watch it"
+    move = standoff(f.h, f.here, float(f.spill["standoff_m"]), why, keep_away=False)
     return None if isinstance(move, str) else move
 
 

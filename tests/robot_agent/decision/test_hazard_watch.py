@@ -46,6 +46,15 @@ def test_a_fire_is_alerted_once_after_confirmation_and_a_single_frame_alerts_not
     assert run(watch, [[]] * 20 + [[fire(20.2, 5.1)]] * 10, t0=20.0) == []
 
 
+def test_a_flame_too_small_to_count_is_an_incipient_fire_when_the_thermal_camera_found_it(facility) -> None:
+    # S_fire 3e-4 is under the model's flame_visible (1e-3): from the RGB camera, no evidence;
+    # from the thermal camera, heat, so the fire is alerted at stage 1 (incipient).
+    rgb = Sighting(Detection("fire", (60, 40, 62, 42), 0.9, 6), 3e-4, "", (20.0, 17.0, 2.2), None)
+    assert [a.stage for a in run(HazardWatch(facility, "g1_0"), [[rgb]] * 10)] == [0]
+    thermal = Sighting(Detection("fire", (60, 40, 62, 42), 1.0, 10), 3e-4, "", (20.0, 17.0, 2.2), None, heat=True)
+    assert [a.stage for a in run(HazardWatch(facility, "g1_0"), [[thermal]] * 10)] == [1]
+
+
 def test_unknown_person_in_a_restricted_zone_is_an_intruder_and_a_known_one_is_not(facility) -> None:
     watch = HazardWatch(facility, "g1_0")
     noon = 12 * 3600.0

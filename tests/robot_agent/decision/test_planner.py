@@ -321,6 +321,21 @@ def test_a_decaying_fire_out_of_sight_from_outside_its_zone_is_still_suppressed(
     assert r.outcome == "resolved" and plant.fire.out
 
 
+def test_a_fire_found_from_across_the_plant_is_closed_in_on_and_watched_out(facility) -> None:
+    # The thermal camera places a flame 25 m off, beyond the RGB-D camera's range (12 m): the
+    # robot cuts the power, then walks to the standoff ring to see the fire, which outlasts the
+    # cut (it decays slowly), and so is suppressed and watched out from there.
+    plant, inc = fire_scene(facility, (13.0, 10.2), "production_floor", "circuit_cnc_a", (38.0, 10.5, math.pi))
+    assert not plant.percepts.tracks
+    r = run_response(plant, inc, PLANNER, 600)
+    closer = [s for s in r.steps if s.tool == "actuation_locomotion" and "Close in" in s.thought]
+    assert closer and math.dist((closer[0].arguments["x"], closer[0].arguments["y"]), (13.0, 10.2)) <= 5.5
+    assert first(r, "actuation_power_isolation", circuit_id="circuit_cnc_a") < closer[0].index
+    assert actions(plant)[-1] == ("suppress", "sprinklers_production")
+    assert outside_at_discharge(plant, facility, "production_floor")
+    assert r.outcome == "resolved" and plant.fire.out
+
+
 def _smoke_scene(facility: Facility, xy: tuple[float, float], zone: str, circuit: str | None,
                  robot: tuple[float, float, float]):
     """A fire the camera sees only as smoke (its flame hidden), which goes on burning after a cut."""
