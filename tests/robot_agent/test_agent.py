@@ -126,8 +126,8 @@ def test_a_loop_of_one_checkpoint_is_visited_again_only_after_revisit_s(tmp_path
     with open_session(TransportConfig()) as session:
         agent = Agent(config, facility, session)
         try:
-            # A checkpoint with no valve to look at: reaching it is the whole visit.
-            cp = next(c for c in facility.checkpoints if not agent.patrol.looks(c, 0.0))
+            # A checkpoint with nothing to look at facing east: reaching it is the whole visit.
+            cp = next(c for c in facility.checkpoints if not agent.patrol.views(c, 0.0))
             agent._inbox.put_task(PatrolTask(robot_id="g1_0", task_id="patrol-1", checkpoints=[cp.id], stamp=0.0))
             for n in range(1, 201):  # 10 s standing on it
                 _tick(agent, n * 0.05, cp.position, n)
