@@ -86,6 +86,9 @@ LLM_ENV = {"url": "SAFEGUARD_LLM_URL", "model": "SAFEGUARD_LLM_MODEL"}
 LOOK_SETTLE_S = 0.6
 """A look at a checkpoint lasts until a thermal frame this long after the turn ended: the camera
 has settled, and a fire in view has had the three RGB-D frames (5 Hz) its track needs."""
+LOOK_TIMEOUT_S = 2.0
+"""A look with no such thermal frame this long after the turn (no thermal camera, or its frames
+lost) ends without the pipe inspection: the patrol goes on."""
 KEEP_OUT = "keep_out"
 """The legs' owner while the robot walks out of a closed zone."""
 FALL_SEVERITY = 0.4
@@ -535,8 +538,10 @@ class Agent:
         if self._faced_at is None:
             self._faced_at = now
         frame = self._inbox.thermal
-        if frame is not None and frame.stamp >= self._faced_at + LOOK_SETTLE_S and self._at is not None:
-            self._inspect_pipes(self._at.id, now)
+        settled = frame is not None and frame.stamp >= self._faced_at + LOOK_SETTLE_S
+        if settled or now >= self._faced_at + LOOK_TIMEOUT_S:
+            if settled and self._at is not None:
+                self._inspect_pipes(self._at.id, now)
             self._looks.pop(0)
             self._faced_at = None
             if not self._looks:

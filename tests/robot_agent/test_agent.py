@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 
 import pytest
 
-from robot_agent.agent import PEER_RADIUS_M, REVISIT_S, Agent, _is_peer, parse_args
+from robot_agent.agent import LOOK_TIMEOUT_S, PEER_RADIUS_M, REVISIT_S, Agent, _is_peer, parse_args
 from robot_agent.perception.detection import Detection
 from robot_agent.perception.pipeline import Sighting
 from shared.facility import load_facility
@@ -65,9 +66,9 @@ def test_the_agent_builds_the_reasoner_it_was_given(tmp_path: Path) -> None:
                 agent.close()
 
 
-def _tick(agent: Agent, t: float, xy: tuple[float, float], n: int) -> None:
+def _tick(agent: Agent, t: float, xy: tuple[float, float], n: int, yaw: float = 0.0) -> None:
     """One agent step at fleet time t with the robot standing at xy (no simulator: the odometry is ours)."""
-    agent._inbox.put("odom", Odometry(robot_id="g1_0", stamp=t, pose=Pose2D(x=xy[0], y=xy[1], yaw=0.0),
+    agent._inbox.put("odom", Odometry(robot_id="g1_0", stamp=t, pose=Pose2D(x=xy[0], y=xy[1], yaw=yaw),
                                       twist=Twist2D()))
     agent.step(ClockTick(tick=n, stamp=t))
 
@@ -137,6 +138,28 @@ def test_a_loop_of_one_checkpoint_is_visited_again_only_after_revisit_s(tmp_path
             for n in range(n0, n0 + 20):
                 _tick(agent, n * 0.05, cp.position, n)
             assert [v.stamp >= first + REVISIT_S for v in agent.visits] == [False, True]
+        finally:
+            agent.close()
+
+
+def test_a_look_at_a_checkpoint_ends_without_a_thermal_camera(tmp_path: Path) -> None:
+    # --no-cameras: no thermal frame ever comes, and the sweep's look must not wait for one for ever.
+    facility = load_facility("default")
+    config, _ = parse_args(["--id", "g1_0", "--no-perception", "--state-dir", str(tmp_path), "--sync"])
+    with open_session(TransportConfig()) as session:
+        agent = Agent(config, facility, session)
+        try:
+            cp = facility.checkpoint("cp_prod_nw")  # (3, 21): one sweep look from an eastward arrival
+            [view] = agent.patrol.views(cp, 0.0)
+            agent._inbox.put_task(PatrolTask(robot_id="g1_0", task_id="patrol-1", checkpoints=[cp.id], stamp=0.0))
+            _tick(agent, 0.05, cp.position, 1)
+            assert [look.face for look in agent._looks] == [view]
+            facing = math.atan2(view[1] - cp.position[1], view[0] - cp.position[0])
+            n = 2
+            while agent._looks and n < 200:  # turned to it, standing
+                _tick(agent, n * 0.05, cp.position, n, yaw=facing)
+                n += 1
+            assert not agent._looks and n * 0.05 == pytest.approx(LOOK_TIMEOUT_S, abs=0.3)
         finally:
             agent.close()
 
