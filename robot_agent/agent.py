@@ -83,9 +83,8 @@ EXIT_MARGIN_M = 1.0
 """A robot leaving a closed zone walks to a point at least this far outside it."""
 LLM_ENV = {"url": "SAFEGUARD_LLM_URL", "model": "SAFEGUARD_LLM_MODEL"}
 """Environment defaults of --llm-url and --llm-model (simulate_fleet.py's agents inherit them)."""
-LOOK_SETTLE_S = 0.6
-"""A look at a checkpoint lasts until a thermal frame this long after the turn ended: the camera
-has settled, and a fire in view has had the three RGB-D frames (5 Hz) its track needs."""
+LOOK_SETTLE_S = 0.2
+"""A thermal frame for a look at a valve is taken at least this long after the turn ended."""
 LOOK_TIMEOUT_S = 2.0
 """A look with no such thermal frame this long after the turn (no thermal camera, or its frames
 lost) ends without the pipe inspection: the patrol goes on."""
@@ -501,7 +500,7 @@ class Agent:
             self.visits = [*self.visits[-(MAX_RECENT_VISITS - 1):], visit]
             put(self._session, self.keys.checkpoint(self.config.robot_id), visit)
             self._at = patrol.goal
-            self._looks = [Intent(face=v) for v in patrol.views(patrol.goal, pose[2])]
+            self._looks = [Intent(face=v) for v in patrol.looks(patrol.goal, pose[2])]
             if self._looks:
                 return self._look(pose, velocity, now)
             self._inspect_pipes(patrol.goal.id, now)
@@ -525,8 +524,8 @@ class Agent:
 
     def _look(self, pose: tuple[float, float, float], velocity: tuple[float, float, float],
               now: float) -> tuple[float, float, float]:
-        """At a checkpoint: turn to the next valve or machine, inspect the pipes with a thermal
-        frame taken once facing it, and move on after the last."""
+        """At a checkpoint: turn to the next valve, inspect the pipes with a thermal frame taken
+        once facing it, and move on after the last."""
         if self._checkpoint_at(pose) is None:  # a response walked it away: on to the next checkpoint
             self._looks, self._faced_at = [], None
             self.patrol.advance(now)

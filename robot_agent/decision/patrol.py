@@ -2,10 +2,7 @@
 
 At a checkpoint the robot also looks at the valves near it, one heading at a time (`looks`):
 a stuck valve is where a pipe overheats, and facing it the same way every round keeps the
-thermal camera's view, and so its stored baseline, the same from round to round. Then it
-sweeps the machines round the checkpoint that neither the valve looks nor its heading on
-arrival took in (`views`): a fire starts at a machine, and one behind the robot's back is
-otherwise unseen until the next round passes it facing the right way.
+thermal camera's view, and so its stored baseline, the same from round to round.
 """
 
 from __future__ import annotations
@@ -16,10 +13,6 @@ from dataclasses import dataclass, field
 
 from shared.facility import Checkpoint, Facility
 from shared.messages import PatrolTask
-
-
-LOOK_RANGE_M = 5.0
-"""A sweep look faces a point this far along its heading."""
 
 
 @dataclass
@@ -37,11 +30,6 @@ class Patrol:
     """Valves this near a checkpoint, in its zone (walls stand between zones), are looked at from it."""
     same_look_deg: float = 30.0
     """Valves within this of a heading already looked along are seen in that look."""
-    sweep_m: float = 15.0
-    """Machines this near a checkpoint, in its zone, are swept from it (flames show that far)."""
-    sweep_deg: float = 25.0
-    """Machines within this of a heading looked along are seen in that look (the thermal
-    camera's half field of view is 28.5 deg)."""
     task_id: str = ""
     route: list[Checkpoint] = field(default_factory=list)
     index: int = 0
@@ -86,32 +74,6 @@ class Patrol:
         for v in valves:
             if all(_turn(_bearing((x, y), v), _bearing((x, y), w)) > math.radians(self.same_look_deg) for w in out):
                 out.append(v)
-        return sorted(out, key=lambda v: _turn(heading, _bearing((x, y), v)))
-
-
-    def views(self, checkpoint: Checkpoint, heading: float) -> list[tuple[float, float]]:
-        """Every point to face at a checkpoint: its valve looks (`looks`), then as few headings as
-        cover the bearings to the machines of its zone within `sweep_m` that neither those looks
-        nor the arrival heading (rad) take in, each look spanning +-`sweep_deg`; all the smallest
-        turn from `heading` first."""
-        x, y = checkpoint.position
-        zone = self.facility.zone_at(x, y)
-        out = self.looks(checkpoint, heading)
-        half = math.radians(self.sweep_deg)
-        covered = [heading, *(_bearing((x, y), v) for v in out)]
-        left = sorted(b % (2 * math.pi) for b in (_bearing((x, y), e.center) for e in self.facility.equipment
-                                                 if e.blocks_robot and math.dist(e.center, (x, y)) <= self.sweep_m
-                                                 and self.facility.zone_at(*e.center) == zone)
-                      if all(_turn(b, h) > half for h in covered))
-        if left:
-            # Round the circle from the end of its widest gap, each look as far on as still covers the first bearing left.
-            gaps = [(left[(i + 1) % len(left)] - a) % (2 * math.pi) or 2 * math.pi for i, a in enumerate(left)]
-            start = (gaps.index(max(gaps)) + 1) % len(left)
-            left = left[start:] + [a + 2 * math.pi for a in left[:start]]
-            while left:
-                h = left[0] + half
-                out.append((x + LOOK_RANGE_M * math.cos(h), y + LOOK_RANGE_M * math.sin(h)))
-                left = [a for a in left if a - left[0] > 2 * half]
         return sorted(out, key=lambda v: _turn(heading, _bearing((x, y), v)))
 
 

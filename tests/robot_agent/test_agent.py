@@ -127,8 +127,8 @@ def test_a_loop_of_one_checkpoint_is_visited_again_only_after_revisit_s(tmp_path
     with open_session(TransportConfig()) as session:
         agent = Agent(config, facility, session)
         try:
-            # A checkpoint with nothing to look at facing east: reaching it is the whole visit.
-            cp = next(c for c in facility.checkpoints if not agent.patrol.views(c, 0.0))
+            # A checkpoint with no valve to look at: reaching it is the whole visit.
+            cp = next(c for c in facility.checkpoints if not agent.patrol.looks(c, 0.0))
             agent._inbox.put_task(PatrolTask(robot_id="g1_0", task_id="patrol-1", checkpoints=[cp.id], stamp=0.0))
             for n in range(1, 201):  # 10 s standing on it
                 _tick(agent, n * 0.05, cp.position, n)
@@ -143,14 +143,14 @@ def test_a_loop_of_one_checkpoint_is_visited_again_only_after_revisit_s(tmp_path
 
 
 def test_a_look_at_a_checkpoint_ends_without_a_thermal_camera(tmp_path: Path) -> None:
-    # --no-cameras: no thermal frame ever comes, and the sweep's look must not wait for one for ever.
+    # --no-cameras: no thermal frame ever comes, and a valve look must not wait for one for ever.
     facility = load_facility("default")
     config, _ = parse_args(["--id", "g1_0", "--no-perception", "--state-dir", str(tmp_path), "--sync"])
     with open_session(TransportConfig()) as session:
         agent = Agent(config, facility, session)
         try:
-            cp = facility.checkpoint("cp_prod_nw")  # (3, 21): one sweep look from an eastward arrival
-            [view] = agent.patrol.views(cp, 0.0)
+            cp = facility.checkpoint("cp_rack_east")  # (38, 28.5): one valve look, valve_oil_02 at (30, 28)
+            [view] = agent.patrol.looks(cp, 0.0)
             agent._inbox.put_task(PatrolTask(robot_id="g1_0", task_id="patrol-1", checkpoints=[cp.id], stamp=0.0))
             _tick(agent, 0.05, cp.position, 1)
             assert [look.face for look in agent._looks] == [view]

@@ -37,22 +37,3 @@ def test_a_checkpoint_looks_at_the_valves_of_its_zone_one_heading_each() -> None
     assert patrol.looks(mid, math.pi) == [(12.0, 28.0), (20.0, 28.5)]  # the smaller turn first
     assert patrol.looks(facility.checkpoint("cp_lab"), 0.0) == []  # valves behind the lab's wall: not its zone
     assert patrol.looks(facility.checkpoint("cp_chem_door"), 0.0) == [(52.0, 30.0)]
-
-
-def test_a_checkpoint_sweeps_the_machines_round_it_in_as_few_looks_as_cover_them() -> None:
-    facility = load_facility("default")
-    patrol = Patrol(facility)
-    gap = facility.checkpoint("cp_conveyor_gap")  # (18.5, 12.5), between the two rows of CNC machines
-    views = patrol.views(gap, 0.0)
-    half = math.radians(patrol.sweep_deg)
-    seen = [0.0, *(math.atan2(v[1] - 12.5, v[0] - 18.5) for v in views)]
-    machines = [e for e in facility.equipment if e.blocks_robot and math.dist(e.center, gap.position) <= patrol.sweep_m]
-    assert len(machines) == 10 and len(views) == 4  # 10 machines all round, 4 looks of 50 deg besides the arrival's
-    for e in machines:
-        b = math.atan2(e.center[1] - 12.5, e.center[0] - 18.5)
-        assert min(abs((b - h + math.pi) % (2 * math.pi) - math.pi) for h in seen) <= half + 1e-9, e.id
-    # The valve looks come first among the views, and a checkpoint facing its only machine needs none.
-    mid = facility.checkpoint("cp_rack_mid")
-    assert patrol.views(mid, 0.0)[:2] == patrol.looks(mid, 0.0)
-    assert patrol.views(facility.checkpoint("cp_dock_bay"), 0.0) == []
-
