@@ -55,7 +55,6 @@ class MapSolids:
         self._half = np.array([b.half for b in boxes], dtype=np.float64).reshape(-1, 3)
         self._cos = np.cos([b.yaw for b in boxes]).astype(np.float64)
         self._sin = np.sin([b.yaw for b in boxes]).astype(np.float64)
-        self.index = {eid: i for i, eid in enumerate(self.equipment) if eid is not None}
 
     def entry(self, origin: Floats, dirs: Floats, rise: float = 0.0, which: npt.ArrayLike | None = None) -> Floats:
         """(N, M) ray parameter at which each ray enters each box (inf: it misses it).

@@ -79,7 +79,6 @@ class ThermalFireFinder:
 
     def __init__(self, facility: Facility, config: ThermalFireConfig | None = None) -> None:
         self.config = config or ThermalFireConfig()
-        self.facility = facility
         self.solids = MapSolids(facility)
         self._nominal = {e.id: e.nominal_temp for e in facility.equipment}
         self._equipment = {e.id: e for e in facility.equipment}
