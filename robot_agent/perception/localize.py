@@ -19,7 +19,7 @@ import numpy as np
 import numpy.typing as npt
 
 from robot_agent.perception.depth import decode_depth_mm
-from shared.messages import RgbdFrame
+from shared.messages import CameraIntrinsics, RgbdFrame
 
 
 def back_project(frame: RgbdFrame, u: float, v: float, z: float) -> tuple[float, float, float]:
@@ -32,6 +32,16 @@ def back_project(frame: RgbdFrame, u: float, v: float, z: float) -> tuple[float,
     return float(world[0]), float(world[1]), float(world[2])
 
 
+def pixel_rays(intrinsics: CameraIntrinsics, rotation: npt.ArrayLike, us: npt.ArrayLike,
+               vs: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """(N, 3) facility-frame directions of pixels (us, vs) of a pinhole camera (OpenCV axes;
+    `rotation` row-major 3x3, camera to facility); unit depth along the optical axis."""
+    k = intrinsics
+    us, vs = np.asarray(us, dtype=np.float64), np.asarray(vs, dtype=np.float64)
+    camera = np.stack([(us - k.cx) / k.fx, (vs - k.cy) / k.fy, np.ones_like(us)], axis=1)
+    return camera @ np.asarray(rotation, dtype=np.float64).reshape(3, 3).T
+
+
 FLOOR_RANGE_M = 15.0
 """Farthest floor point `floor_point` gives: at 15 m a pixel of the 160 x 120 head camera spans
 about a metre of floor, as coarse as a person's position is still worth tracking."""
@@ -42,10 +52,8 @@ def floor_point(frame: RgbdFrame, u: float, v: float, max_range_m: float = FLOOR
     """Where the ray through pixel (u, v) meets the floor (z = 0), None if it looks level or up or
     meets it beyond `max_range_m` of the camera. Places what stands on the floor beyond the depth
     camera's range from the image row of its feet."""
-    rotation = np.asarray(frame.camera_rotation, dtype=np.float64).reshape(3, 3)
     position = np.asarray(frame.camera_position, dtype=np.float64)
-    k = frame.intrinsics
-    ray = rotation @ np.array([(u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0])
+    ray = pixel_rays(frame.intrinsics, frame.camera_rotation, [u], [v])[0]
     if ray[2] >= -1e-6 or not np.isfinite(ray).all() or position[2] <= 0.0:
         return None
     point = position + ray * (-position[2] / ray[2])

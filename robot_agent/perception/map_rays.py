@@ -18,7 +18,6 @@ import numpy as np
 import numpy.typing as npt
 
 from shared.facility import Facility
-from shared.messages import CameraIntrinsics
 
 Floats = npt.NDArray[np.float64]
 
@@ -106,15 +105,6 @@ class MapSolids:
         nearest = np.argmin(t, axis=1)
         first = t[np.arange(len(dirs)), nearest]
         return np.where(np.isfinite(first), idx[nearest], -1), first
-
-
-def pixel_rays(intrinsics: CameraIntrinsics, rotation: npt.ArrayLike, us: npt.ArrayLike, vs: npt.ArrayLike) -> Floats:
-    """(N, 3) facility-frame directions of pixels (us, vs) of a pinhole camera (OpenCV axes;
-    `rotation` row-major 3x3, camera to facility); unit depth along the optical axis."""
-    k = intrinsics
-    us, vs = np.asarray(us, dtype=np.float64), np.asarray(vs, dtype=np.float64)
-    camera = np.stack([(us - k.cx) / k.fx, (vs - k.cy) / k.fy, np.ones_like(us)], axis=1)
-    return camera @ np.asarray(rotation, dtype=np.float64).reshape(3, 3).T
 
 
 def floor_hit(origin: Floats, dirs: Floats) -> Floats:

@@ -27,12 +27,15 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from robot_agent.perception.map_rays import MapSolids, floor_hit, pixel_rays
+from robot_agent.perception.localize import pixel_rays
+from robot_agent.perception.map_rays import MapSolids, floor_hit
 from shared.facility import Facility
 from shared.messages import CameraIntrinsics
 
 RGB_FOV_DEG = (87.0, 58.0)
 """The head RGB-D camera's field of view (D455), against which a thermal flame's area is measured."""
+_RGB_SR = np.radians(RGB_FOV_DEG[0]) * np.radians(RGB_FOV_DEG[1])
+"""That field of view's solid angle, about (steradians)."""
 
 
 @dataclass(frozen=True)
@@ -58,7 +61,7 @@ class ThermalFireConfig:
         if not (self.flame_c > 0 and self.rise_k > 0 and self.flame_reach_m >= 0 and self.floor_range_m > 0):
             raise ValueError(f"thermal fire thresholds must be positive: {self}")
         if self.min_pixels < 1 or self.min_surface_pixels < 1 or self.stride < 1 or self.max_flame_rays < 1:
-            raise ValueError(f"min_pixels, min_surface_pixels and stride must be at least 1: {self}")
+            raise ValueError(f"min_pixels, min_surface_pixels, stride and max_flame_rays must be at least 1: {self}")
 
 
 @dataclass(frozen=True)
@@ -80,7 +83,6 @@ class ThermalFireFinder:
     def __init__(self, facility: Facility, config: ThermalFireConfig | None = None) -> None:
         self.config = config or ThermalFireConfig()
         self.solids = MapSolids(facility)
-        self._nominal = {e.id: e.nominal_temp for e in facility.equipment}
         self._equipment = {e.id: e for e in facility.equipment}
 
     def find(self, temp_c: npt.NDArray[np.float32], intrinsics: CameraIntrinsics,
@@ -130,7 +132,7 @@ class ThermalFireFinder:
             eid = self.solids.equipment[i]
             on = seen[hit == i]
             if eid is not None and len(on) >= cfg.min_surface_pixels \
-                    and float(np.median(on)) >= self._nominal[eid] + cfg.rise_k:
+                    and float(np.median(on)) >= self._equipment[eid].nominal_temp + cfg.rise_k:
                 out.append(i)
         return out
 
@@ -152,9 +154,7 @@ class ThermalFireFinder:
     @staticmethod
     def _fire(position: tuple[float, float, float], equipment: str | None, us: npt.NDArray[np.int64],
               vs: npt.NDArray[np.int64], weight: int, k: CameraIntrinsics) -> ThermalFire:
-        # A pixel's solid angle is about 1 / (fx fy); the RGB frame's is its field of view.
-        rgb_sr = np.radians(RGB_FOV_DEG[0]) * np.radians(RGB_FOV_DEG[1])
         pixels = len(us) * weight
-        severity = min(pixels / (k.fx * k.fy) / rgb_sr, 1.0)
+        severity = min(pixels / (k.fx * k.fy) / _RGB_SR, 1.0)  # a pixel spans about 1 / (fx fy) steradians
         return ThermalFire((float(position[0]), float(position[1]), float(position[2])), equipment, pixels,
                            float(severity), (int(us.min()), int(vs.min()), int(us.max()), int(vs.max())))

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -24,6 +26,18 @@ def _error(capsys: pytest.CaptureFixture[str], *argv: str) -> str:
     with pytest.raises(SystemExit):
         parse_args(["--id", "g1_0", *argv])
     return capsys.readouterr().err
+
+
+@contextmanager
+def _agent(tmp_path: Path, *argv: str) -> Iterator[Agent]:
+    """Agent g1_0 without perception on a session of its own, on the default plant; closed after."""
+    config, _ = parse_args(["--id", "g1_0", "--no-perception", "--state-dir", str(tmp_path), *argv])
+    with open_session(TransportConfig()) as session:
+        agent = Agent(config, load_facility(config.facility), session)
+        try:
+            yield agent
+        finally:
+            agent.close()
 
 
 def test_the_llm_reasoner_needs_a_valid_endpoint(capsys: pytest.CaptureFixture[str],
@@ -55,15 +69,10 @@ def test_llm_settings_come_from_flags_or_the_environment(monkeypatch: pytest.Mon
 def test_the_agent_builds_the_reasoner_it_was_given(tmp_path: Path) -> None:
     for argv, name, calls in ((["--reasoner", "rule"], "rule", 8),
                               (["--reasoner", "llm", "--llm-url", "http://127.0.0.1:9/v1", "--llm-model", "m"], "llm", 1)):
-        config, _ = parse_args(["--id", "g1_0", "--no-perception", "--state-dir", str(tmp_path), *argv])
-        with open_session(TransportConfig()) as session:
-            agent = Agent(config, load_facility(config.facility), session)
-            try:
-                assert agent.responder.reasoner.name == name
-                assert agent.responder.budget.calls_per_tick == calls  # a model call may block: one per tick
-                assert agent.bms is None and not agent.responder.context.bms.request("status").ok  # no key: NoBms
-            finally:
-                agent.close()
+        with _agent(tmp_path, *argv) as agent:
+            assert agent.responder.reasoner.name == name
+            assert agent.responder.budget.calls_per_tick == calls  # a model call may block: one per tick
+            assert agent.bms is None and not agent.responder.context.bms.request("status").ok  # no key: NoBms
 
 
 def _tick(agent: Agent, t: float, xy: tuple[float, float], n: int, yaw: float = 0.0) -> None:
@@ -76,27 +85,22 @@ def _tick(agent: Agent, t: float, xy: tuple[float, float], n: int, yaw: float = 
 def test_a_zone_another_robot_claimed_for_a_fire_is_left_and_kept_off_the_map(tmp_path: Path) -> None:
     facility = load_facility("default")
     floor = next(z for z in facility.zones if z.id == "production_floor")
-    config, _ = parse_args(["--id", "g1_0", "--no-perception", "--state-dir", str(tmp_path), "--sync"])
-    with open_session(TransportConfig()) as session:
-        agent = Agent(config, facility, session)
-        try:
-            agent.fire_zones.hear(Alert(alert_id="g1_1-1", robot_id="g1_1", stamp=1.0, hazard="fire",
-                                        position=(27.0, 12.5, 0.5)))
-            _tick(agent, 1.0, (20.0, 20.0), 20)  # stamped at this very tick: not taken in yet
-            assert agent._exit is None
-            _tick(agent, 1.05, (20.0, 20.0), 21)
-            exit_goal = agent._exit.goal
-            assert not floor.contains(*exit_goal) and agent.locomotion.last.vx > 0  # on its way out
-            assert exit_goal[1] >= 25.0 + 1.0 - 0.1  # the nearest way out: into the pipe rack aisle, 1 m clear
-            _tick(agent, 1.1, (20.0, 28.5), 22)  # outside: the floor is off the planners' map
-            grid = agent.layer.static
-            assert agent._exit is None and agent.layer.inflated[grid.world_to_cell(20.0, 20.0)]
-            agent.fire_zones.hear(TraceStep(robot_id="g1_1", response_id="g1_1-1", step=9, stamp=30.0,
-                                            reasoner="planner", observation="resolved", done=True))
-            _tick(agent, 30.05, (20.0, 28.5), 601)
-            assert not agent.layer.inflated[grid.world_to_cell(20.0, 20.0)]  # its response ended: reopened
-        finally:
-            agent.close()
+    with _agent(tmp_path, "--sync") as agent:
+        agent.fire_zones.hear(Alert(alert_id="g1_1-1", robot_id="g1_1", stamp=1.0, hazard="fire",
+                                    position=(27.0, 12.5, 0.5)))
+        _tick(agent, 1.0, (20.0, 20.0), 20)  # stamped at this very tick: not taken in yet
+        assert agent._exit is None
+        _tick(agent, 1.05, (20.0, 20.0), 21)
+        exit_goal = agent._exit.goal
+        assert not floor.contains(*exit_goal) and agent.locomotion.last.vx > 0  # on its way out
+        assert exit_goal[1] >= 25.0 + 1.0 - 0.1  # the nearest way out: into the pipe rack aisle, 1 m clear
+        _tick(agent, 1.1, (20.0, 28.5), 22)  # outside: the floor is off the planners' map
+        grid = agent.layer.static
+        assert agent._exit is None and agent.layer.inflated[grid.world_to_cell(20.0, 20.0)]
+        agent.fire_zones.hear(TraceStep(robot_id="g1_1", response_id="g1_1-1", step=9, stamp=30.0,
+                                        reasoner="planner", observation="resolved", done=True))
+        _tick(agent, 30.05, (20.0, 28.5), 601)
+        assert not agent.layer.inflated[grid.world_to_cell(20.0, 20.0)]  # its response ended: reopened
 
 
 def test_the_agent_hears_the_other_robots_poses_and_not_their_states(tmp_path: Path) -> None:
@@ -123,45 +127,35 @@ def test_the_agent_hears_the_other_robots_poses_and_not_their_states(tmp_path: P
 
 def test_a_loop_of_one_checkpoint_is_visited_again_only_after_revisit_s(tmp_path: Path) -> None:
     facility = load_facility("default")
-    config, _ = parse_args(["--id", "g1_0", "--no-perception", "--state-dir", str(tmp_path), "--sync"])
-    with open_session(TransportConfig()) as session:
-        agent = Agent(config, facility, session)
-        try:
-            # A checkpoint with no valve to look at: reaching it is the whole visit.
-            cp = next(c for c in facility.checkpoints if not agent.patrol.looks(c, 0.0))
-            agent._inbox.put_task(PatrolTask(robot_id="g1_0", task_id="patrol-1", checkpoints=[cp.id], stamp=0.0))
-            for n in range(1, 201):  # 10 s standing on it
-                _tick(agent, n * 0.05, cp.position, n)
-            assert [v.checkpoint_id for v in agent.visits] == [cp.id]  # once, not at every tick
-            first = agent.visits[0].stamp
-            n0 = round((first + REVISIT_S) / 0.05) + 1
-            for n in range(n0, n0 + 20):
-                _tick(agent, n * 0.05, cp.position, n)
-            assert [v.stamp >= first + REVISIT_S for v in agent.visits] == [False, True]
-        finally:
-            agent.close()
+    with _agent(tmp_path, "--sync") as agent:
+        # A checkpoint with no valve to look at: reaching it is the whole visit.
+        cp = next(c for c in facility.checkpoints if not agent.patrol.looks(c, 0.0))
+        agent._inbox.put_task(PatrolTask(robot_id="g1_0", task_id="patrol-1", checkpoints=[cp.id], stamp=0.0))
+        for n in range(1, 201):  # 10 s standing on it
+            _tick(agent, n * 0.05, cp.position, n)
+        assert [v.checkpoint_id for v in agent.visits] == [cp.id]  # once, not at every tick
+        first = agent.visits[0].stamp
+        n0 = round((first + REVISIT_S) / 0.05) + 1
+        for n in range(n0, n0 + 20):
+            _tick(agent, n * 0.05, cp.position, n)
+        assert [v.stamp >= first + REVISIT_S for v in agent.visits] == [False, True]
 
 
 def test_a_look_at_a_checkpoint_ends_without_a_thermal_camera(tmp_path: Path) -> None:
     # --no-cameras: no thermal frame ever comes, and a valve look must not wait for one for ever.
     facility = load_facility("default")
-    config, _ = parse_args(["--id", "g1_0", "--no-perception", "--state-dir", str(tmp_path), "--sync"])
-    with open_session(TransportConfig()) as session:
-        agent = Agent(config, facility, session)
-        try:
-            cp = facility.checkpoint("cp_rack_east")  # (38, 28.5): one valve look, valve_oil_02 at (30, 28)
-            [view] = agent.patrol.looks(cp, 0.0)
-            agent._inbox.put_task(PatrolTask(robot_id="g1_0", task_id="patrol-1", checkpoints=[cp.id], stamp=0.0))
-            _tick(agent, 0.05, cp.position, 1)
-            assert [look.face for look in agent._looks] == [view]
-            facing = math.atan2(view[1] - cp.position[1], view[0] - cp.position[0])
-            n = 2
-            while agent._looks and n < 200:  # turned to it, standing
-                _tick(agent, n * 0.05, cp.position, n, yaw=facing)
-                n += 1
-            assert not agent._looks and n * 0.05 == pytest.approx(LOOK_TIMEOUT_S, abs=0.3)
-        finally:
-            agent.close()
+    with _agent(tmp_path, "--sync") as agent:
+        cp = facility.checkpoint("cp_rack_east")  # (38, 28.5): one valve look, valve_oil_02 at (30, 28)
+        [view] = agent.patrol.looks(cp, 0.0)
+        agent._inbox.put_task(PatrolTask(robot_id="g1_0", task_id="patrol-1", checkpoints=[cp.id], stamp=0.0))
+        _tick(agent, 0.05, cp.position, 1)
+        assert [look.face for look in agent._looks] == [view]
+        facing = math.atan2(view[1] - cp.position[1], view[0] - cp.position[0])
+        n = 2
+        while agent._looks and n < 200:  # turned to it, standing
+            _tick(agent, n * 0.05, cp.position, n, yaw=facing)
+            n += 1
+        assert not agent._looks and n * 0.05 == pytest.approx(LOOK_TIMEOUT_S, abs=0.3)
 
 
 def test_a_person_where_another_robot_stands_is_that_robot() -> None:
