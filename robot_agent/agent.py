@@ -263,7 +263,7 @@ class Agent:
         """The robot lies fallen (policy backend): it reports mode "fallen" and waits to be stood up."""
         self.alerts = AlertSender(session, keys, rid, state_dir=config.state_dir)
         self.watch = HazardWatch(facility, rid, utc_offset_h=config.utc_offset_h)
-        self.shadow = Shadow(rid)
+        self.shadow = Shadow(rid, facility)
         self.perception, self._personnel = None, None
         if config.perception:
             encoder = ReidEncoder()
@@ -434,8 +434,8 @@ class Agent:
         alert_id = self.alerts.raise_alert(a.hazard, a.position, stamp=now, severity=a.severity, stage=a.stage,
                                            summary=a.summary, rgb_jpeg=rgb_jpeg,
                                            trace=[f"{a.track_id} confirmed", a.summary])
-        if a.track_id == self.shadow.track_id:
-            self.shadow.stop()  # the person shadowed is now an intruder: the protocol takes over
+        if a.track_id == self.shadow.track_id or (a.hazard == "intruder" and self.shadow.look is not None):
+            self.shadow.stop()  # the person shadowed (or looked for) is now an intruder: the protocol takes over
         self.responder.open_for(a, alert_id, now)
 
     def _checkpoint_at(self, pose: tuple[float, float, float]) -> str | None:

@@ -101,6 +101,10 @@ class Zone:
                 inside = not inside
         return inside
 
+    def distance(self, x: float, y: float) -> float:
+        """Metres from (x, y) to the zone: 0 inside, else to its nearest edge."""
+        return 0.0 if self.contains(x, y) else _distance_to_polyline((x, y), self.polygon + self.polygon[:1])
+
 
 @dataclass(frozen=True)
 class Valve:

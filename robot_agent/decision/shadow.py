@@ -7,10 +7,13 @@ somebody as unknown (`HazardWatch.identities`, `MIN_VOTES` frames) leaves its pa
 shadows them: it turns to face them and walks to within `SHADOW_RANGE_M`, re-aiming as they
 move. The moment they step into a restricted zone their track is still live, the watch alerts,
 and the intruder protocol takes over. Out of sight (behind a machine, `LOST_S`), the robot walks
-on to where they should be by now and takes up the person track that starts there. It goes
-back to its patrol when nobody turns up for `SEARCH_S`, when later frames name a known person,
-or after `MAX_SHADOW_S` (they stay on the open floor: the patrol has other places to watch); a
-person given up on is not shadowed again.
+on to where they should be by now and takes up the person track that starts there. Nobody
+turning up for `SEARCH_S` near a restricted zone (`SUSPECT_M`) means they have most likely gone
+in, round a wall the robot could not see past: it walks to the zone's checkpoint nearest to
+where they were and looks all round (`ZoneLook`), so the watch sees them inside. It goes back to
+its patrol when nobody turns up for `SEARCH_S` (and the look finds nobody), when later frames
+name a known person, or after `MAX_SHADOW_S` (they stay on the open floor: the patrol has other
+places to watch); a person given up on is not shadowed again.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from dataclasses import dataclass, field
 from robot_agent.action.legs import Intent
 from robot_agent.decision.hazard_watch import HazardWatch
 from robot_agent.understanding.tracks import Track
+from shared.facility import Facility, Zone
 
 log = logging.getLogger(__name__)
 
@@ -42,6 +46,14 @@ three, but a worker seen small and far can draw three "unknown" votes and cost a
 (a fire scenario's robot turned away from the first smoke after one)."""
 MAX_SHADOW_S = 120.0
 """Longest a robot shadows one person."""
+SUSPECT_M = 8.0
+"""A person lost this near a restricted zone (metres to its edge) is looked for inside it."""
+LOOKS = 6
+"""Headings of a look round, 60 deg apart: the RGB camera sees 73 deg across at 160x120."""
+LOOK_DWELL_S = 1.0
+"""Seconds the robot holds each heading: five frames, enough for the watch to name a person."""
+ZONE_LOOK_S = 60.0
+"""Longest the walk into a zone and the look round take together."""
 
 
 @dataclass
@@ -54,8 +66,11 @@ class Shadow:
     """
 
     robot_id: str
+    facility: Facility
     track_id: str | None = None
     since: float = 0.0
+    look: ZoneLook | None = None
+    """The look into a restricted zone the person was lost near; None while not looking."""
     _last: Track | None = None
     """The shadowed track when last seen: where a search for them starts."""
     _intent: Intent | None = None
@@ -73,7 +88,13 @@ class Shadow:
         if self.track_id is not None and self.track_id not in people:
             self._pick_up(now, people, known)
         if self.track_id is not None:
-            why = ("lost them" if self.track_id not in people and now - self._last.last_seen > SEARCH_S
+            lost = self.track_id not in people and now - self._last.last_seen > SEARCH_S
+            if lost and self.look is None and (look := self._look_into(now)) is not None:
+                self.look = look
+                log.info("%s: lost %s near %s: looks in there from (%.1f, %.1f)", self.robot_id, self.track_id,
+                         look.zone.id, *look.post)
+            why = ("not in " + self.look.zone.id if self.look is not None and self.look.over(now)
+                   else "lost them" if lost and self.look is None
                    else "they are known after all" if self.track_id in known
                    else "shadowed long enough" if now - self.since > MAX_SHADOW_S else None)
             if why is not None:
@@ -88,7 +109,9 @@ class Shadow:
             log.info("%s: shadows unknown person %s at (%.1f, %.1f)", self.robot_id, self.track_id,
                      *people[self.track_id].position)
         if self.track_id in people:
-            self._last = people[self.track_id]
+            self._last, self.look = people[self.track_id], None
+        if self.look is not None:
+            return self.look.intent(now, xy)
         person = _ahead(self._last, now)
         if self._intent is None or self._aim is None or math.dist(person, self._aim) > REAIM_M:
             self._aim = person
@@ -110,12 +133,55 @@ class Shadow:
             self.track_id = min(near, key=lambda t: math.dist(t.position, guess)).track_id
             self._last = people[self.track_id]
 
+    def _look_into(self, now: float) -> ZoneLook | None:
+        """A look into the nearest restricted zone within SUSPECT_M of where the person was last
+        seen, from its checkpoint nearest to there; None without such a zone and checkpoint."""
+        where = self._last.position
+        zones = sorted((z for z in self.facility.zones if z.access is not None and z.distance(*where) <= SUSPECT_M),
+                       key=lambda z: z.distance(*where))
+        for zone in zones:
+            posts = [cp.position for cp in self.facility.checkpoints if zone.contains(*cp.position)]
+            if posts:
+                return ZoneLook(zone, min(posts, key=lambda p: math.dist(p, where)), now)
+        return None
+
     def stop(self) -> None:
         """Stop shadowing: lost, known, long enough, or another owner takes the legs for good
-        (the person's alert opened a response). A track given up on is not taken up again."""
+        (an alert opened a response). A track given up on is not taken up again."""
         if self.track_id is not None:
             self._done.add(self.track_id)
-        self.track_id, self._last, self._intent, self._aim = None, None, None, None
+        self.track_id, self._last, self._intent, self._aim, self.look = None, None, None, None, None
+
+
+@dataclass
+class ZoneLook:
+    """Walk to `post` inside `zone`, then turn through LOOKS headings, holding each LOOK_DWELL_S."""
+
+    zone: Zone
+    post: tuple[float, float]
+    since: float
+    _intent: Intent | None = None
+    _heading: int = 0
+    _held_since: float | None = None
+
+    def intent(self, now: float, xy: tuple[float, float]) -> Intent:
+        """The legs' intent now: the walk in, then the heading being looked along."""
+        if self._intent is None:
+            self._intent = Intent(goal=self.post)
+        elif self._intent.walked and (self._intent.face is None or self._intent.arrived):
+            self._held_since = now if self._held_since is None else self._held_since
+            if self._intent.face is None or now - self._held_since >= LOOK_DWELL_S:
+                self._heading += self._intent.face is not None
+                if self._heading < LOOKS:
+                    yaw = 2 * math.pi * self._heading / LOOKS
+                    self._intent = Intent(face=(xy[0] + math.cos(yaw), xy[1] + math.sin(yaw)))
+                    self._held_since = None
+        return self._intent
+
+    def over(self, now: float) -> bool:
+        """Every heading looked along, no way in, or ZONE_LOOK_S gone."""
+        blocked = self._intent is not None and self._intent.blocked
+        return self._heading >= LOOKS or blocked or now - self.since > ZONE_LOOK_S
 
 
 def _ahead(track: Track, now: float) -> tuple[float, float]:

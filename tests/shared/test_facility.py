@@ -95,3 +95,11 @@ def test_missing_field_and_bad_yaml() -> None:
 def test_unknown_facility_name_lists_known_ones() -> None:
     with pytest.raises(FacilityError, match="known: .*default"):
         load_facility("no_such_plant")
+
+
+def test_a_zones_distance_is_zero_inside_and_to_the_nearest_edge_outside() -> None:
+    room = load_facility("default").zone_at(50.0, 6.0)  # the electrical room, x 44-60, y 0-12
+    assert room.id == "electrical_room"
+    assert room.distance(50.0, 6.0) == 0.0
+    assert room.distance(43.3, 8.0) == pytest.approx(0.7)  # west of its wall
+    assert room.distance(40.0, 15.0) == pytest.approx(5.0)  # off its north-west corner: 3-4-5
