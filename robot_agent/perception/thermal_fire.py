@@ -15,6 +15,12 @@ anything solid. A machine with `min_pixels` flame pixels is a fire at its centre
 Flames over no hot machine burn on the floor: where the ray through the lowest flame pixels
 meets the floor, if nothing solid comes first and it is within `floor_range_m`.
 
+A hot powered machine in a frame without flames is an incipient fire: the paper's stage 1,
+heat only (a smouldering motor or belt reads tens of kelvin over its nominal temperature before
+any flame shows), placed on the machine, severity 0. Frames with flames give no such fires: a
+flame heats the machines round it too. Unpowered structure is left out: the pipe rack's beam
+carries the steam main, whose pixels its box takes on the plan.
+
 Severity is the paper's S_fire = A_detection / A_frame x confidence (1: a saturated pixel is no
 guess), with the flame area scaled by the thermal to RGB field of view, so both cameras' fires
 speak the same measure to the four-stage model.
@@ -84,17 +90,24 @@ class ThermalFireFinder:
         self.config = config or ThermalFireConfig()
         self.solids = MapSolids(facility)
         self._equipment = {e.id: e for e in facility.equipment}
+        self._hot_c = min((e.nominal_temp for e in facility.equipment), default=np.inf) + self.config.rise_k
+        """Below this nothing in view can be a burning machine."""
 
     def find(self, temp_c: npt.NDArray[np.float32], intrinsics: CameraIntrinsics,
              position: tuple[float, float, float], rotation: tuple[float, ...]) -> list[ThermalFire]:
         """The fires in one validated thermal image (degC, (H, W)) taken from the given camera pose."""
         cfg = self.config
         vs, us = np.nonzero(temp_c >= cfg.flame_c)
-        if len(vs) < cfg.min_pixels:
+        flames = len(vs) >= cfg.min_pixels
+        if not flames and float(temp_c.max()) < self._hot_c:
             return []
         origin = np.asarray(position, dtype=np.float64)
         ahead = self.solids.ahead(origin, np.asarray(rotation, dtype=np.float64).reshape(3, 3)[:, 2])
-        burning = self._burning(temp_c, intrinsics, origin, rotation, ahead)
+        hot = self._burning(temp_c, intrinsics, origin, rotation, ahead)
+        if not flames:
+            return [self._incipient(i, hot_us, hot_vs) for i, (hot_us, hot_vs) in hot.items()
+                    if self._equipment[self.solids.equipment[i]].circuit is not None]
+        burning = list(hot)
         weight = max(1, -(-len(vs) // cfg.max_flame_rays))  # each cast ray stands for this many flame pixels
         us, vs = us[::weight], vs[::weight]
         dirs = pixel_rays(intrinsics, rotation, us, vs)
@@ -119,22 +132,31 @@ class ThermalFireFinder:
         return fires
 
     def _burning(self, temp_c: npt.NDArray[np.float32], intrinsics: CameraIntrinsics, origin: npt.NDArray[np.float64],
-                 rotation: tuple[float, ...], ahead: npt.NDArray[np.int64]) -> list[int]:
-        """Box indices of the machines whose visible surface reads `rise_k` above nominal."""
+                 rotation: tuple[float, ...], ahead: npt.NDArray[np.int64]) \
+            -> dict[int, tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]]:
+        """Box index -> its sampled pixels (u, v), of the machines whose visible surface reads
+        `rise_k` above nominal."""
         cfg = self.config
         h, w = temp_c.shape
         vs, us = np.mgrid[0:h:cfg.stride, 0:w:cfg.stride]
         us, vs = us.ravel(), vs.ravel()
         hit, _ = self.solids.first_hit(origin, pixel_rays(intrinsics, rotation, us, vs), ahead)
         seen = temp_c[vs, us]
-        out = []
+        out = {}
         for i in sorted(set(hit[hit >= 0].tolist())):
             eid = self.solids.equipment[i]
-            on = seen[hit == i]
-            if eid is not None and len(on) >= cfg.min_surface_pixels \
-                    and float(np.median(on)) >= self._equipment[eid].nominal_temp + cfg.rise_k:
-                out.append(i)
+            mine = hit == i
+            if eid is not None and mine.sum() >= cfg.min_surface_pixels \
+                    and float(np.median(seen[mine])) >= self._equipment[eid].nominal_temp + cfg.rise_k:
+                out[i] = (us[mine], vs[mine])
         return out
+
+    def _incipient(self, box_index: int, us: npt.NDArray[np.int64], vs: npt.NDArray[np.int64]) -> ThermalFire:
+        """A hot machine with no flame: a fire on its top, its sampled pixels standing for its area."""
+        e = self._equipment[self.solids.equipment[box_index]]
+        return ThermalFire((float(e.center[0]), float(e.center[1]), float(e.elevation + e.size[2])), e.id,
+                           len(us) * self.config.stride ** 2, 0.0,
+                           (int(us.min()), int(vs.min()), int(us.max()), int(vs.max())))
 
     def _floor_fire(self, us: npt.NDArray[np.int64], vs: npt.NDArray[np.int64], weight: int, origin: npt.NDArray[np.float64],
                     dirs: npt.NDArray[np.float64], solid_t: npt.NDArray[np.float64],

@@ -129,14 +129,17 @@ def test_the_thermal_camera_sees_a_flame_the_rgb_camera_cannot(fire_scene: FireS
     assert [f.equipment for f in fires] == [MACHINE]
 
 
-def test_heat_alone_is_no_fire(fire_scene: FireScene) -> None:
-    """An incipient fire (heat only: cnc_01 at ~70 degC, cnc_07's flames out of view), and the
-    steam main (150 degC) in view. (Sim time only runs forward: later than the tests above.)"""
+def test_a_hot_machine_without_flames_is_an_incipient_fire_and_the_steam_main_is_none(fire_scene: FireScene) -> None:
+    """An incipient fire (heat only: cnc_01 at ~70 degC against 38 nominal, cnc_07's flames out of
+    view) is a fire on cnc_01 with no flame (severity 0); the steam main (150 degC) in view is no
+    fire. (Sim time only runs forward: later than the tests above.)"""
     fire_scene.scene.hazards.ignite("cnc_01", at=35.0, fire_id="fire_1", alpha=0.1876, peak_kw=800.0,
                                     incipient_s=20.0)
     frame, fires, _ = fire_scene.look((6.0, 8.0), 5.0, -90.0, t=45.0)
     assert fire_scene.scene.hazards.fires["fire_1"].stage == 1
-    assert decode_frame(frame).max() > 60.0 and fires == []
+    temp = decode_frame(frame)
+    assert 60.0 < temp.max() < ThermalFireConfig().flame_c  # hot, but no flame
+    assert [(f.equipment, f.position, f.severity) for f in fires] == [("cnc_01", (6.0, 8.0, 2.2), 0.0)]
     frame, fires, _ = fire_scene.look((20.0, 28.5), 5.0, -90.0, t=45.0)  # under the pipe rack, looking at it
     assert decode_frame(frame).max() > 120.0 and fires == []
 
