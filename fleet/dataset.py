@@ -83,6 +83,17 @@ def parse_seeds(text: str) -> list[int]:
     return seeds
 
 
+def format_seeds(seeds: list[int]) -> str:
+    """The shortest text `parse_seeds` reads back as these seeds: runs as A-B, e.g. "1,3-4"."""
+    runs: list[list[int]] = []
+    for s in seeds:
+        if runs and s == runs[-1][1] + 1:
+            runs[-1][1] = s
+        else:
+            runs.append([s, s])
+    return ",".join(f"{a}-{b}" if b > a else f"{a}" for a, b in runs)
+
+
 def split_samples(samples: int, seeds: Sequence[int]) -> list[int]:
     """Samples per seed: as even as possible, the first seeds taking the remainder."""
     q, r = divmod(samples, len(seeds))

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from fleet.dataset import parse_seeds
+from fleet.dataset import format_seeds, parse_seeds
 from fleet.scenario_scoring import (
     CHALLENGE_RANGE_M,
     DETECT_LIMIT_S,
@@ -261,7 +261,7 @@ def markdown(results: dict[str, Any]) -> str:
         overall = r["scenarios"]["overall"]
         lines.append(f"| {reasoner} | {_sec(overall['total_s'])} | {_pct(overall['success_rate'])} | "
                      + (f"{paper[0]:.1f} / {_pct(paper[1])}" if paper else "-") + " |")
-    lines += ["", f"Seeds {results['seeds'][0]}-{results['seeds'][-1]}, {results['robots']} robots per trial, "
+    lines += ["", f"Seeds {format_seeds(results['seeds'])}, {results['robots']} robots per trial, "
                   f"{len(results['trials'])} trials in {results['wall_s']:.0f} s wall, {results['jobs']} at a time."]
     return "\n".join(lines) + "\n"
 

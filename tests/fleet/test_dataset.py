@@ -16,6 +16,7 @@ from fleet.dataset import (
     Scene,
     _patrol_pose,
     _visible_smoke,
+    format_seeds,
     main,
     parse_seeds,
     render_detection,
@@ -184,6 +185,9 @@ def test_parse_seeds_and_split() -> None:
         with pytest.raises(ValueError):
             parse_seeds(bad)
     assert split_samples(7, [1, 2, 3]) == [3, 2, 2]
+    for seeds in ([1, 3, 4], [5], [1, 2, 3, 7, 9, 10], [4, 2, 3]):
+        assert parse_seeds(format_seeds(seeds)) == seeds
+    assert format_seeds([1, 3, 4]) == "1,3-4"
 
 
 @pytest.mark.parametrize("argv, message", [
