@@ -434,8 +434,7 @@ class Agent:
         alert_id = self.alerts.raise_alert(a.hazard, a.position, stamp=now, severity=a.severity, stage=a.stage,
                                            summary=a.summary, rgb_jpeg=rgb_jpeg,
                                            trace=[f"{a.track_id} confirmed", a.summary])
-        if a.track_id == self.shadow.track_id or (a.hazard == "intruder" and self.shadow.look is not None):
-            self.shadow.stop()  # the person shadowed (or looked for) is now an intruder: the protocol takes over
+        self.shadow.alerted(a.hazard, a.track_id)
         self.responder.open_for(a, alert_id, now)
 
     def _checkpoint_at(self, pose: tuple[float, float, float]) -> str | None:

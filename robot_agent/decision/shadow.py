@@ -145,6 +145,12 @@ class Shadow:
                 return ZoneLook(zone, min(posts, key=lambda p: math.dist(p, where)), now)
         return None
 
+    def alerted(self, hazard: str, track_id: str) -> None:
+        """An alert went out: the person shadowed, or anybody found by the look into a zone, is an
+        intruder now, and the intruder protocol takes over."""
+        if track_id == self.track_id or (hazard == "intruder" and self.look is not None):
+            self.stop()
+
     def stop(self) -> None:
         """Stop shadowing: lost, known, long enough, or another owner takes the legs for good
         (an alert opened a response). A track given up on is not taken up again."""

@@ -47,7 +47,9 @@ def test_an_unknown_person_walking_the_open_floor_is_approached_faced_and_then_a
         alerts += watch.observe(t, [person(x, 6.0, UNKNOWN)])
         t += 0.5
     assert [a.hazard for a in alerts] == ["intruder"] and alerts[0].track_id == shadow.track_id
-    shadow.stop()
+    shadow.alerted("smoke", "g1_0-smoke-0")  # another hazard's alert: still shadowing
+    assert shadow.track_id == alerts[0].track_id
+    shadow.alerted("intruder", alerts[0].track_id)
     assert shadow.track_id is None and shadow.update(t, watch, ROBOT) is None  # not taken up again
 
 
@@ -106,6 +108,8 @@ def test_a_person_lost_beside_a_restricted_zone_is_looked_for_inside_it_all_roun
     walk = shadow.update(t, watch, (44.5, 14.0))
     assert shadow.look is not None and shadow.look.zone.id == "electrical_room"
     assert walk.goal == FACILITY.checkpoint("cp_elec").position and walk.face is None
+    shadow.alerted("smoke", "g1_0-smoke-0")
+    assert shadow.look is not None  # a smoke alert does not end the look
     walk.walked = walk.arrived = True  # as the legs mark a walk that got there
     post, headings = FACILITY.checkpoint("cp_elec").position, []
     while (look := shadow.update(t, watch, post)) is not None:
@@ -123,3 +127,14 @@ def test_a_person_lost_far_from_every_restricted_zone_is_not_looked_for_in_one(w
         watch.observe(i * 0.2, [person(20.0, 12.0, UNKNOWN)])  # mid production floor, 13 m from any
     assert shadow.update(1.2, watch, ROBOT) is not None
     assert shadow.update(1.2 + SEARCH_S + 0.5, watch, ROBOT) is None and shadow.look is None
+
+
+def test_an_intruder_alert_while_looking_into_a_zone_hands_over_to_the_protocol(watch: HazardWatch) -> None:
+    shadow = Shadow("g1_0", FACILITY)
+    for i in range(MIN_VOTES + 1):
+        watch.observe(i * 0.2, [person(43.3, 12.0 - i * 0.2, UNKNOWN)])
+    shadow.update(1.2, watch, (47.0, 18.0))
+    shadow.update(1.2 + SEARCH_S + 0.5, watch, (44.5, 14.0))
+    assert shadow.look is not None
+    shadow.alerted("intruder", "g1_0-person-9")  # somebody inside, on a track of their own
+    assert shadow.track_id is None and shadow.look is None
