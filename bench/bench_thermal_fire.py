@@ -88,6 +88,8 @@ def main() -> int:
         "incipient_views": len(incipient),
         "incipient_placed_within_0_5_m": sum(r["placed"] for r in incipient),
         "false_placements_incipient": sum(r["false"] for r in incipient),
+        "incipient_placed_by_machine": {m: [sum(r["placed"] for r in incipient if r["machine"] == m),
+                                            sum(1 for r in incipient if r["machine"] == m)] for m in MACHINES},
         "incipient_placed_by_distance": {f"{lo}-{lo + 5} m": [sum(r["placed"] for r in incipient if lo <= r["distance_m"] < lo + 5),
                                                               sum(1 for r in incipient if lo <= r["distance_m"] < lo + 5)]
                                          for lo in (0, 5, 10, 15)},

@@ -90,8 +90,9 @@ class ThermalFireFinder:
         self.config = config or ThermalFireConfig()
         self.solids = MapSolids(facility)
         self._equipment = {e.id: e for e in facility.equipment}
-        self._hot_c = min((e.nominal_temp for e in facility.equipment), default=np.inf) + self.config.rise_k
-        """Below this nothing in view can be a burning machine."""
+        self._hot_c = min((e.nominal_temp for e in facility.equipment if e.circuit is not None),
+                          default=np.inf) + self.config.rise_k
+        """A frame without flames and nothing this hot holds no incipient fire: no powered machine reads hot."""
 
     def find(self, temp_c: npt.NDArray[np.float32], intrinsics: CameraIntrinsics,
              position: tuple[float, float, float], rotation: tuple[float, ...]) -> list[ThermalFire]:
