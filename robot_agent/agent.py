@@ -41,7 +41,7 @@ from robot_agent.memory.baselines import BaselineStore
 from robot_agent.memory.personnel import PersonnelDatabase
 from robot_agent.perception.depth import DepthDecodeError, obstacle_points
 from robot_agent.perception.fire_smoke import FireSmokeDetector
-from robot_agent.perception.pipeline import FrameError, Perception, Sighting, with_thermal_fires
+from robot_agent.perception.pipeline import FrameError, Perception, Sighting
 from robot_agent.perception.reid import ReidEncoder
 from robot_agent.perception.thermal import ThermalFrameError
 from robot_agent.perception.thermal_fire import ThermalFireFinder
@@ -407,7 +407,7 @@ class Agent:
         thermal = self._inbox.thermal
         if thermal is not None and abs(thermal.stamp - frame.stamp) <= THERMAL_PAIR_S:
             try:
-                sightings = with_thermal_fires(sightings, self.perception.thermal(thermal))
+                sightings = self.perception.with_thermal(sightings, thermal)
             except ThermalFrameError as exc:
                 self.drops.drop(self.keys.sensor(self.config.robot_id, "thermal"), exc)
         peers = list(self._inbox.fleet(now, self.config.robot_id).values())

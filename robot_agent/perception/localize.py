@@ -42,6 +42,18 @@ def pixel_rays(intrinsics: CameraIntrinsics, rotation: npt.ArrayLike, us: npt.Ar
     return camera @ np.asarray(rotation, dtype=np.float64).reshape(3, 3).T
 
 
+def project(intrinsics: CameraIntrinsics, rotation: npt.ArrayLike, position: npt.ArrayLike,
+            point: npt.ArrayLike) -> tuple[float, float] | None:
+    """Pixel (u, v) where a facility-frame point appears in a pinhole camera at `position` with
+    `rotation` (as `pixel_rays`); None when it lies behind the camera. (u, v) may fall outside the image."""
+    camera = np.asarray(rotation, dtype=np.float64).reshape(3, 3).T @ (np.asarray(point, dtype=np.float64)
+                                                                        - np.asarray(position, dtype=np.float64))
+    if camera[2] <= 1e-6:
+        return None
+    k = intrinsics
+    return float(k.fx * camera[0] / camera[2] + k.cx), float(k.fy * camera[1] / camera[2] + k.cy)
+
+
 FLOOR_RANGE_M = 15.0
 """Farthest floor point `floor_point` gives: at 15 m a pixel of the 160 x 120 head camera spans
 about a metre of floor, as coarse as a person's position is still worth tracking."""

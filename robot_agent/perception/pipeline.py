@@ -5,9 +5,13 @@ fires and smoke with the paper's severity S = A_detection / A_frame x confidence
 smoke's density), people with the personnel database's best match. Each sighting is placed
 in the facility frame from the depth of its own pixels (`localize_mask`), else of its box.
 
-`Perception.thermal(frame)` adds the fires the thermal camera sees (`perception.thermal_fire`:
-flames by their heat, placed on the facility map), and `with_thermal_fires` joins them to an
-RGB-D frame's sightings: one fire seen by both cameras is one sighting, the RGB one.
+`Perception.with_thermal(sightings, frame)` checks an RGB-D frame's sightings against the
+thermal frame taken with it. An RGB fire whose place the thermal camera sees reading under
+`COLD_FIRE_C` is dropped (`drop_cold_fires`): flames read hundreds of degrees, and what the
+colour net takes for one at close range, a worker's orange vest, reads 30 degC. Then the fires
+the thermal camera finds itself (`perception.thermal_fire`: flames and hot machines by their
+heat, placed on the facility map) join them (`with_thermal_fires`): one fire seen by both
+cameras is one sighting, the RGB one.
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ from robot_agent.memory.personnel import Match, PersonnelDatabase
 from robot_agent.perception.depth import decode_depth_mm
 from robot_agent.perception.detection import DETECTION_KINDS, Detection, severity
 from robot_agent.perception.fire_smoke import FireSmokeDetector
-from robot_agent.perception.localize import floor_point, localize, localize_mask, mask_points
+from robot_agent.perception.localize import floor_point, localize, localize_mask, mask_points, project
 from robot_agent.perception.reid import ReidEncoder
 from robot_agent.perception.thermal import decode_frame
 from robot_agent.perception.thermal_fire import ThermalFireFinder
@@ -47,6 +51,13 @@ and keeps the better match."""
 SAME_FIRE_M = 2.5
 """A thermal fire this near an RGB fire sighting is that fire (a machine's half-diagonal and the
 RGB fix's error)."""
+COLD_FIRE_C = 100.0
+"""An RGB fire whose place reads colder than this in the thermal frame is no flame. Flames
+saturate the Lepton (382 degC) round every RGB fire of a burning machine within the depth
+range; people the colour net took for fire read 30 degC (probe of 2026-12-22)."""
+HEAT_WINDOW_PX = 6
+"""Half-width of the thermal window read round an RGB fire's place: its fix's error and the
+frames' 0.15 s apart."""
 
 
 class FrameError(ValueError):
@@ -128,14 +139,16 @@ class Perception:
         self.match_threshold = match_threshold
         self.thermal_fires = thermal_fires
 
-    def thermal(self, frame: ThermalFrame) -> list[Sighting]:
-        """The fires in a thermal frame; [] without a fire finder. ThermalFrameError for a bad frame."""
-        if self.thermal_fires is None:
-            return []
+    def with_thermal(self, sightings: list[Sighting], frame: ThermalFrame) -> list[Sighting]:
+        """An RGB-D frame's sightings less its cold fires, with the thermal frame's own fires
+        (none without a fire finder) joined. ThermalFrameError for a bad frame."""
         temp_c = decode_frame(frame)
+        sightings = drop_cold_fires(sightings, temp_c, frame)
+        if self.thermal_fires is None:
+            return sightings
         fires = self.thermal_fires.find(temp_c, frame.intrinsics, frame.camera_position, frame.camera_rotation)
-        return [Sighting(Detection("fire", f.box, 1.0, f.pixels), f.severity, "", f.position, None, heat=True)
-                for f in fires]
+        return with_thermal_fires(sightings, [Sighting(Detection("fire", f.box, 1.0, f.pixels), f.severity, "",
+                                                       f.position, None, heat=True) for f in fires])
 
     def rgbd(self, frame: RgbdFrame) -> list[Sighting]:
         """Every detection in the frame, measured; FrameError for images that do not decode."""
@@ -191,6 +204,23 @@ class Perception:
         embeddings = self.encoder.embed(crops)
         matches = [self.personnel.match(e, self.match_threshold) for e in embeddings]
         return {id(d): max(matches[2 * i: 2 * i + 2], key=lambda m: m.similarity) for i, d in enumerate(people)}
+
+
+def drop_cold_fires(sightings: list[Sighting], temp_c: npt.NDArray[np.float32], frame: ThermalFrame) -> list[Sighting]:
+    """The sightings less the placed RGB fires that the thermal frame (`temp_c`, degC) sees, within
+    HEAT_WINDOW_PX of where they project, at under COLD_FIRE_C everywhere. A fire out of the
+    thermal camera's view (it looks 25 deg higher) is kept: nothing says it is cold."""
+    h, w = temp_c.shape
+    out = []
+    for s in sightings:
+        uv = None if s.kind != "fire" or s.heat or s.world is None else \
+            project(frame.intrinsics, frame.camera_rotation, frame.camera_position, s.world)
+        if uv is not None and 0 <= uv[0] < w and 0 <= uv[1] < h:
+            u, v, r = int(uv[0]), int(uv[1]), HEAT_WINDOW_PX
+            if float(temp_c[max(v - r, 0):v + r + 1, max(u - r, 0):u + r + 1].max()) < COLD_FIRE_C:
+                continue
+        out.append(s)
+    return out
 
 
 def with_thermal_fires(sightings: list[Sighting], thermal: list[Sighting]) -> list[Sighting]:

@@ -8,16 +8,19 @@ of the fire (`Scene.set_time`: no thousands of ticks).
 from __future__ import annotations
 
 import math
+from dataclasses import asdict
 
 import numpy as np
 import pytest
 
 from robot_agent.perception.detection import Detection
 from robot_agent.perception.map_rays import MapSolids, floor_hit
-from robot_agent.perception.pipeline import Sighting, with_thermal_fires
+from robot_agent.perception.pipeline import COLD_FIRE_C, Perception, Sighting, drop_cold_fires, with_thermal_fires
+from robot_agent.perception.score import rgbd_frame
 from robot_agent.perception.thermal import decode_frame
 from robot_agent.perception.thermal_fire import ThermalFireConfig, ThermalFireFinder
 from shared.facility import load_facility
+from shared.messages import CameraIntrinsics, ThermalFrame
 from tests.fleet.test_sensors import NO_OFFSCREEN_GL
 
 MACHINE, MACHINE_XY = "cnc_07", (20.0, 17.0)
@@ -153,3 +156,40 @@ def test_a_fire_both_cameras_see_is_one_sighting() -> None:
     thermal = [_fire((20.0, 17.0, 2.2)), _fire((27.0, 17.0, 2.2))]
     joined = with_thermal_fires(rgb, thermal)
     assert [s.world for s in joined] == [(20.4, 16.8, 2.3), None, (27.0, 17.0, 2.2)]
+
+
+def test_an_rgb_fire_the_thermal_camera_sees_cold_is_dropped() -> None:
+    """A camera at (0, 0, 1.2) looking along +x: (5, 0, 1.2) is the image's centre."""
+    k = CameraIntrinsics(width=160, height=120, fx=150.0, fy=150.0, cx=80.0, cy=60.0)
+    frame = ThermalFrame(robot_id="g1_0", stamp=1.0, intrinsics=k, camera_position=(0.0, 0.0, 1.2),
+                         camera_rotation=(0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0),
+                         centikelvin=bytes(2 * 160 * 120))
+    cold = np.full((120, 160), 30.0, dtype=np.float32)  # a worker's vest, the floor
+    hot = cold.copy()
+    hot[62:70, 83:90] = 382.0  # a flame a few pixels off the fix
+    ahead = _fire((5.0, 0.0, 1.2))
+    below, behind, unplaced = _fire((5.0, 0.0, -3.0)), _fire((-5.0, 0.0, 1.2)), _fire(None)
+    heat = Sighting(Detection("fire", (0, 0, 3, 3), 1.0, 16), 0.0, "", (5.0, 0.0, 1.2), None, heat=True)
+    smoke = Sighting(Detection("smoke", (0, 0, 3, 3), 0.9, 16), 0.01, "light", (5.0, 0.0, 1.2), None)
+    everything = [ahead, below, behind, unplaced, heat, smoke]
+    assert drop_cold_fires(everything, cold, frame) == [below, behind, unplaced, heat, smoke]
+    assert drop_cold_fires(everything, hot, frame) == everything
+    warm = np.full((120, 160), COLD_FIRE_C - 1.0, dtype=np.float32)
+    assert ahead not in drop_cold_fires(everything, warm, frame)
+
+
+def test_the_rgb_fires_of_a_burning_machine_read_hot(fire_scene: FireScene) -> None:
+    """cnc_07 burning, seen from 6 m (inside the depth range): its RGB fire sightings survive the thermal check."""
+    from robot_agent.perception.fire_smoke import FireSmokeDetector
+
+    frame, _, _ = fire_scene.look(MACHINE_XY, 6.0, 135.0, t=50.0)  # after the tests above
+    rgb, depth = fire_scene.scene.rgbd()
+    gt = fire_scene.scene.ground_truth()
+    rgbd = rgbd_frame({"intrinsics": asdict(gt.intrinsics), "camera_position": [float(v) for v in gt.camera_position],
+                       "camera_rotation": [float(v) for v in np.asarray(gt.camera_rotation).ravel()], "t": 50.0},
+                      rgb, depth)
+    perception = Perception(FireSmokeDetector(), thermal_fires=fire_scene.finder)
+    fires = [s for s in perception.rgbd(rgbd) if s.kind == "fire" and s.world is not None]
+    assert fires and drop_cold_fires(fires, decode_frame(frame), frame) == fires
+    joined = perception.with_thermal(perception.rgbd(rgbd), frame)
+    assert [s for s in joined if s.kind == "fire" and not s.heat] == fires
