@@ -150,14 +150,16 @@ def test_over_real_zenoh_sessions():
         reg = FleetRegistry(KEYS)
         reg.attach(center)
         deadline = time.monotonic() + 10
-        joined: tuple[str, ...] = ()
-        while not joined and time.monotonic() < deadline:
+        joined: list[str] = []
+        # Until the center's subscription reaches the robot's session, puts go nowhere: keep
+        # sending until both bad messages and a good one have arrived (a loaded box took rounds).
+        while (not joined or reg.drops.count < 2) and time.monotonic() < deadline:
             robot.put(KEYS.state("g1_0"), b"\x00garbage")
             robot.put(KEYS.state("g1_0"), encode(state("g1_1")))  # wrong robot for its key
             put(robot, KEYS.state("g1_0"), state("g1_0"))
             time.sleep(0.1)
-            joined = reg.update(0.0).joined
-        assert joined == ("g1_0",)
+            joined += reg.update(0.0).joined
+        assert joined == ["g1_0"]
         assert reg.drops.count >= 2
         token.undeclare()
         left: tuple[str, ...] = ()
