@@ -174,14 +174,15 @@ class ZoneLook:
         """The legs' intent now: the walk in, then the heading being looked along."""
         if self._intent is None:
             self._intent = Intent(goal=self.post)
-        elif self._intent.walked and (self._intent.face is None or self._intent.arrived):
-            self._held_since = now if self._held_since is None else self._held_since
-            if self._intent.face is None or now - self._held_since >= LOOK_DWELL_S:
-                self._heading += self._intent.face is not None
-                if self._heading < LOOKS:
-                    yaw = 2 * math.pi * self._heading / LOOKS
-                    self._intent = Intent(face=(xy[0] + math.cos(yaw), xy[1] + math.sin(yaw)))
-                    self._held_since = None
+        elif self._intent.arrived:  # at the post, or turned to a heading
+            if self._intent.face is not None:  # a heading: held long enough?
+                self._held_since = now if self._held_since is None else self._held_since
+                if now - self._held_since < LOOK_DWELL_S:
+                    return self._intent
+                self._heading += 1
+            if self._heading < LOOKS:
+                yaw = 2 * math.pi * self._heading / LOOKS
+                self._intent, self._held_since = Intent(face=(xy[0] + math.cos(yaw), xy[1] + math.sin(yaw))), None
         return self._intent
 
     def over(self, now: float) -> bool:

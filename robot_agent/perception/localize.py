@@ -43,15 +43,15 @@ def pixel_rays(intrinsics: CameraIntrinsics, rotation: npt.ArrayLike, us: npt.Ar
 
 
 def project(intrinsics: CameraIntrinsics, rotation: npt.ArrayLike, position: npt.ArrayLike,
-            point: npt.ArrayLike) -> tuple[float, float] | None:
-    """Pixel (u, v) where a facility-frame point appears in a pinhole camera at `position` with
-    `rotation` (as `pixel_rays`); None when it lies behind the camera. (u, v) may fall outside the image."""
-    camera = np.asarray(rotation, dtype=np.float64).reshape(3, 3).T @ (np.asarray(point, dtype=np.float64)
-                                                                        - np.asarray(position, dtype=np.float64))
-    if camera[2] <= 1e-6:
-        return None
-    k = intrinsics
-    return float(k.fx * camera[0] / camera[2] + k.cx), float(k.fy * camera[1] / camera[2] + k.cy)
+            points: npt.ArrayLike) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Where (N, 3) facility-frame points appear in a pinhole camera at `position` with `rotation`
+    (as `pixel_rays`): their pixels (N, 2) (u, v) and their depths (N,) along the optical axis.
+    A pixel means something only where its depth is positive; it may fall outside the image."""
+    camera = ((np.atleast_2d(np.asarray(points, dtype=np.float64)) - np.asarray(position, dtype=np.float64))
+              @ np.asarray(rotation, dtype=np.float64).reshape(3, 3))  # rows: R^T (p - c)
+    k, z = intrinsics, camera[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.stack([k.fx * camera[:, 0] / z + k.cx, k.fy * camera[:, 1] / z + k.cy], axis=1), z
 
 
 FLOOR_RANGE_M = 15.0

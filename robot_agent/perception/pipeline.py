@@ -210,15 +210,16 @@ def drop_cold_fires(sightings: list[Sighting], temp_c: npt.NDArray[np.float32], 
     """The sightings less the placed RGB fires that the thermal frame (`temp_c`, degC) sees, within
     HEAT_WINDOW_PX of where they project, at under COLD_FIRE_C everywhere. A fire out of the
     thermal camera's view (it looks 25 deg higher) is kept: nothing says it is cold."""
-    h, w = temp_c.shape
+    h, w, r = *temp_c.shape, HEAT_WINDOW_PX
     out = []
     for s in sightings:
-        uv = None if s.kind != "fire" or s.heat or s.world is None else \
-            project(frame.intrinsics, frame.camera_rotation, frame.camera_position, s.world)
-        if uv is not None and 0 <= uv[0] < w and 0 <= uv[1] < h:
-            u, v, r = int(uv[0]), int(uv[1]), HEAT_WINDOW_PX
-            if float(temp_c[max(v - r, 0):v + r + 1, max(u - r, 0):u + r + 1].max()) < COLD_FIRE_C:
-                continue
+        if s.kind == "fire" and not s.heat and s.world is not None:
+            uv, z = project(frame.intrinsics, frame.camera_rotation, frame.camera_position, s.world)
+            u, v = uv[0]
+            if z[0] > 1e-6 and 0 <= u < w and 0 <= v < h:
+                u, v = int(u), int(v)
+                if float(temp_c[max(v - r, 0):v + r + 1, max(u - r, 0):u + r + 1].max()) < COLD_FIRE_C:
+                    continue
         out.append(s)
     return out
 

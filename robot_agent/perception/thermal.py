@@ -22,6 +22,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
+from robot_agent.perception.localize import project
 from shared.facility import Pipe
 from shared.messages import ThermalFrame
 
@@ -210,13 +211,8 @@ def pipe_profile(frame: ThermalFrame, pipe: Pipe, temp_c: npt.ArrayLike | None =
         raise ThermalFrameError(f"image {img.shape} does not match the frame's {k.width}x{k.height}")
     base = None if baseline_c is None else validate_image(baseline_c, shape=img.shape, what="baseline image")
     s, world = pipe.axis_samples(step)
-    c = np.asarray(frame.camera_position, dtype=float)
-    r = np.asarray(frame.camera_rotation, dtype=float).reshape(3, 3)
-    cam = (world - c) @ r  # rows: R^T (p - c)
-    z = cam[:, 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        u = k.fx * cam[:, 0] / z + k.cx
-        v = k.fy * cam[:, 1] / z + k.cy
+    uv, z = project(k, frame.camera_rotation, frame.camera_position, world)
+    u, v = uv[:, 0], uv[:, 1]
     ok = (z > min_depth) & (u >= 0) & (u < k.width) & (v >= 0) & (v < k.height)
     s, world, u, v = s[ok], world[ok], u[ok], v[ok]
     cols = np.clip(u.astype(int), 0, k.width - 1)

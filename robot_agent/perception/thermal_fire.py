@@ -35,7 +35,7 @@ import numpy.typing as npt
 
 from robot_agent.perception.localize import pixel_rays
 from robot_agent.perception.map_rays import MapSolids, floor_hit
-from shared.facility import Facility
+from shared.facility import Equipment, Facility
 from shared.messages import CameraIntrinsics
 
 RGB_FOV_DEG = (87.0, 58.0)
@@ -106,8 +106,8 @@ class ThermalFireFinder:
         ahead = self.solids.ahead(origin, np.asarray(rotation, dtype=np.float64).reshape(3, 3)[:, 2])
         hot = self._burning(temp_c, intrinsics, origin, rotation, ahead)
         if not flames:
-            return [self._incipient(i, hot_us, hot_vs) for i, (hot_us, hot_vs) in hot.items()
-                    if self._equipment[self.solids.equipment[i]].circuit is not None]
+            machines = ((self._equipment[self.solids.equipment[i]], pixels) for i, pixels in hot.items())
+            return [self._incipient(e, *pixels) for e, pixels in machines if e.circuit is not None]
         burning = list(hot)
         weight = max(1, -(-len(vs) // cfg.max_flame_rays))  # each cast ray stands for this many flame pixels
         us, vs = us[::weight], vs[::weight]
@@ -152,9 +152,8 @@ class ThermalFireFinder:
                 out[i] = (us[mine], vs[mine])
         return out
 
-    def _incipient(self, box_index: int, us: npt.NDArray[np.int64], vs: npt.NDArray[np.int64]) -> ThermalFire:
+    def _incipient(self, e: Equipment, us: npt.NDArray[np.int64], vs: npt.NDArray[np.int64]) -> ThermalFire:
         """A hot machine with no flame: a fire on its top, its sampled pixels standing for its area."""
-        e = self._equipment[self.solids.equipment[box_index]]
         return ThermalFire((float(e.center[0]), float(e.center[1]), float(e.elevation + e.size[2])), e.id,
                            len(us) * self.config.stride ** 2, 0.0,
                            (int(us.min()), int(vs.min()), int(us.max()), int(vs.max())))

@@ -8,7 +8,6 @@ of the fire (`Scene.set_time`: no thousands of ticks).
 from __future__ import annotations
 
 import math
-from dataclasses import asdict
 
 import numpy as np
 import pytest
@@ -180,14 +179,12 @@ def test_an_rgb_fire_the_thermal_camera_sees_cold_is_dropped() -> None:
 
 def test_the_rgb_fires_of_a_burning_machine_read_hot(fire_scene: FireScene) -> None:
     """cnc_07 burning, seen from 6 m (inside the depth range): its RGB fire sightings survive the thermal check."""
+    from fleet.dataset import camera_fields
     from robot_agent.perception.fire_smoke import FireSmokeDetector
 
     frame, _, _ = fire_scene.look(MACHINE_XY, 6.0, 135.0, t=50.0)  # after the tests above
     rgb, depth = fire_scene.scene.rgbd()
-    gt = fire_scene.scene.ground_truth()
-    rgbd = rgbd_frame({"intrinsics": asdict(gt.intrinsics), "camera_position": [float(v) for v in gt.camera_position],
-                       "camera_rotation": [float(v) for v in np.asarray(gt.camera_rotation).ravel()], "t": 50.0},
-                      rgb, depth)
+    rgbd = rgbd_frame({**camera_fields(fire_scene.scene.ground_truth()), "t": 50.0}, rgb, depth)
     perception = Perception(FireSmokeDetector(), thermal_fires=fire_scene.finder)
     fires = [s for s in perception.rgbd(rgbd) if s.kind == "fire" and s.world is not None]
     assert fires and drop_cold_fires(fires, decode_frame(frame), frame) == fires
