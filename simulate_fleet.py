@@ -83,6 +83,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="router endpoint, e.g. tcp/127.0.0.1:7447 (default: a free loopback port)")
     p.add_argument("--site", default="default")
     p.add_argument("--no-cameras", action="store_true", help="simulate without rendering cameras")
+    p.add_argument("--no-lidar", action="store_true", help="simulate without the robots' head lidars")
     args = p.parse_args(argv)
     if not 1 <= args.robots <= 20:
         p.error("--robots must be between 1 and 20")
@@ -164,6 +165,8 @@ def children(args: argparse.Namespace, endpoint: str, run_dir: Path, personnel: 
            "--bms-keys", str(run_dir / BMS_KEYS), "--bms-audit", str(bms_audit_path(args, run_dir))]
     if args.no_cameras:
         sim.append("--no-cameras")
+    if args.no_lidar:
+        sim.append("--no-lidar")
     if args.truth is not None:
         sim += ["--truth", str(args.truth.resolve())]  # the simulator runs in the repo folder
     if args.actuator_fault_rate:

@@ -1,8 +1,8 @@
 """`python -m fleet.sim`: the simulated plant and its G1 robots on the Zenoh wire.
 
 One control tick (1 / --control-rate seconds) goes:
-  1. publish each robot's Odometry, its RgbdFrame on camera ticks and its ThermalFrame on
-     thermal ticks;
+  1. publish each robot's Odometry, its RgbdFrame on camera ticks, its ThermalFrame on
+     thermal ticks and its LidarScan on lidar ticks;
   2. publish ClockTick (and SimStatus once per simulated second);
   3. in --sync, wait until every sync participant has sent TickDone for this tick;
      in real time, sleep until the tick's wall-clock deadline;
@@ -45,6 +45,7 @@ from fleet.locomotion import LOCOMOTION_BACKENDS, make_locomotion
 from fleet.low_level import LowLevelLink
 from fleet.scenarios import SCENARIOS, make_scenario
 from fleet.sensors import CameraConfig, RgbdCamera, odometry
+from fleet.lidar import Lidar, LidarConfig
 from fleet.thermal import SegmentationCamera, ThermalCamera, ThermalConfig
 from fleet.truth import TruthLog
 from fleet.world import MAX_ROBOTS, build_world
@@ -115,6 +116,11 @@ class SimConfig:
     thermal_rate: float = 9.0
     """Thermal frames per simulated second and robot, rounded to whole ticks."""
     thermal_camera: ThermalConfig = field(default_factory=ThermalConfig)
+    lidar: bool = True
+    """Cast and publish each robot's LidarScan (rays are cheap: on even with --no-cameras)."""
+    lidar_rate: float = 10.0
+    """Lidar scans per simulated second and robot, rounded to whole ticks (the MID-360's 10 Hz)."""
+    lidar_config: LidarConfig = field(default_factory=LidarConfig)
     scenario: str = "patrol"
     """Hazard schedule, one of fleet.scenarios.SCENARIOS."""
     locomotion: str = "kinematic"
@@ -160,6 +166,11 @@ class SimConfig:
     def thermal_every(self) -> int:
         """Ticks between thermal frames."""
         return max(1, round(self.control_rate / self.thermal_rate))
+
+    @property
+    def lidar_every(self) -> int:
+        """Ticks between lidar scans."""
+        return max(1, round(self.control_rate / self.lidar_rate))
 
     @property
     def thermal_on(self) -> bool:
@@ -216,6 +227,8 @@ class Simulator:
                                       rng=np.random.default_rng([config.seed, 0x7E4]),
                                       segmentation=self.segmentation)
                         if config.thermal_on else None)
+        self.lidar = (Lidar(self.world.model, config.lidar_config, rng=np.random.default_rng([config.seed, 0x11DA]))
+                      if config.lidar else None)
         self.hazards.update(self.data, 0.0)
         mujoco.mj_kinematics(self.world.model, self.data)
         self.tick = 0
@@ -310,6 +323,10 @@ class Simulator:
         for rid in self.robot_ids:
             odom = odometry(rid, stamp, self.locomotion.state(rid))
             out.append((rid, "odom", dataclasses.replace(odom, battery=self.batteries[rid].level)))
+        if self.lidar is not None and self.tick % self.config.lidar_every == 0:
+            for rid in self.robot_ids:
+                s = self.locomotion.state(rid)
+                out.append((rid, "lidar", self.lidar.scan(self.data, rid, s.x, s.y, s.yaw, stamp)))
         if self.camera is not None and self.tick % self.config.camera_every == 0:
             for robot in self.world.index.robots:
                 out.append((robot.robot_id, "rgbd", self.camera.capture(self.data, robot, stamp)))
@@ -392,7 +409,7 @@ class SimNode:
         self.keys = keys
         self.drops = DropCounter()
         self.published = 0
-        kinds = ("odom", "rgbd", "thermal") if sim.thermal is not None else ("odom", "rgbd")
+        kinds = ("odom", "rgbd") + ("thermal",) * (sim.thermal is not None) + ("lidar",) * (sim.lidar is not None)
         self._pubs = {
             (rid, kind): declare_sensor_publisher(session, keys.sensor(rid, kind), lossless=lossless)
             for rid in sim.robot_ids for kind in kinds
@@ -414,10 +431,10 @@ class SimNode:
     def wait_subscribers(self, timeout: float) -> bool:
         """Wait until every robot's odom and rgbd topics have a subscriber (see wait_matched).
 
-        Thermal topics are not waited for: no agent takes thermal frames in yet, and the
-        wait would hold every sync run for the full timeout.
+        Thermal and lidar topics are not waited for: an agent without perception takes neither,
+        and the wait would hold its sync run for the full timeout.
         """
-        return wait_matched([p for (_, kind), p in self._pubs.items() if kind != "thermal"], timeout)
+        return wait_matched([p for (_, kind), p in self._pubs.items() if kind in ("odom", "rgbd")], timeout)
 
     def publish_tick(self, sync: bool) -> None:
         """Publish this tick's sensor data, then its ClockTick."""
@@ -488,9 +505,11 @@ def run(config: SimConfig, transport: TransportConfig, stop: threading.Event) ->
                            f"{config.control_rate / config.camera_every:g} Hz" if config.cameras else "off")
                 thermal = (f"{config.thermal_camera.width}x{config.thermal_camera.height} at "
                            f"{config.control_rate / config.thermal_every:g} Hz" if config.thermal_on else "off")
-                log.info("facility %s, robots %s, %s at %g Hz, cameras %s, thermal %s, scenario %s",
+                lidar = (f"{config.lidar_config.beams} beams at {config.control_rate / config.lidar_every:g} Hz"
+                         if config.lidar else "off")
+                log.info("facility %s, robots %s, %s at %g Hz, cameras %s, thermal %s, lidar %s, scenario %s",
                          facility.name, ",".join(sim.robot_ids), "sync" if config.sync else "real time",
-                         config.control_rate, cameras, thermal, config.scenario)
+                         config.control_rate, cameras, thermal, lidar, config.scenario)
                 if barrier is not None:
                     if not _wait_participants(barrier, config, stop):
                         return EXIT_NO_PARTICIPANTS
@@ -623,6 +642,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--thermal-rate", type=float, default=9.0, metavar="HZ",
                    help="thermal frames per second, rounded to whole control ticks")
     p.add_argument("--no-thermal", action="store_true", help="do not render or publish thermal frames")
+    p.add_argument("--lidar-rate", type=float, default=10.0, metavar="HZ",
+                   help="lidar scans per second, rounded to whole control ticks")
+    p.add_argument("--no-lidar", action="store_true", help="do not cast or publish lidar scans")
     p.add_argument("--scenario", choices=SCENARIOS, default="patrol",
                    help="seeded hazard schedule (fleet/scenarios.py)")
     p.add_argument("--locomotion", choices=LOCOMOTION_BACKENDS, default="kinematic")
@@ -684,6 +706,8 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[SimConfig, TransportC
                 f"got {a.camera_width}x{a.camera_height}")
     if not 0 < a.thermal_rate <= a.control_rate:
         p.error(f"--thermal-rate must be in (0, --control-rate={a.control_rate}] Hz, got {a.thermal_rate}")
+    if not 0 < a.lidar_rate <= a.control_rate:
+        p.error(f"--lidar-rate must be in (0, --control-rate={a.control_rate}] Hz, got {a.lidar_rate}")
     if not 1 <= a.jpeg_quality <= 100:
         p.error(f"--jpeg-quality must be 1..100, got {a.jpeg_quality}")
     if a.g1_model is not None and not Path(a.g1_model).is_file():
@@ -711,7 +735,7 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[SimConfig, TransportC
         control_rate=a.control_rate, camera_rate=a.camera_rate, cameras=not a.no_cameras,
         camera=CameraConfig(width=a.camera_width, height=a.camera_height, jpeg_quality=a.jpeg_quality),
         locomotion=a.locomotion, g1_model=a.g1_model, thermal=not a.no_thermal,
-        thermal_rate=a.thermal_rate, scenario=a.scenario, truth=a.truth, bms_keys=a.bms_keys,
+        thermal_rate=a.thermal_rate, lidar=not a.no_lidar, lidar_rate=a.lidar_rate, scenario=a.scenario, truth=a.truth, bms_keys=a.bms_keys,
         bms_audit=a.bms_audit, bms_max_skew=a.bms_max_skew, actuator_faults=tuple(a.actuator_fault),
         actuator_fault_rate=a.actuator_fault_rate, battery=battery, pushes=pushes)
     return config, transport

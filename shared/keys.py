@@ -45,7 +45,7 @@ class Keys:
         return self._robot_or_wild(robot_id, "path")
 
     def sensor(self, robot_id: str, kind: str) -> str:
-        if kind not in ("rgbd", "thermal", "odom", "lowstate"):
+        if kind not in ("rgbd", "thermal", "lidar", "odom", "lowstate"):
             raise ValueError(f"unknown sensor kind {kind!r}")
         return self._robot_or_wild(robot_id, "sensor", kind)
 

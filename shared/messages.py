@@ -7,6 +7,7 @@ radians, counter-clockwise from +x. `docs/PROTOCOL.md` lists the key each messag
 
 from __future__ import annotations
 
+import math
 import re
 
 from shared.codec import bounded, message
@@ -514,6 +515,47 @@ class ThermalFrame:
         expected = 2 * self.intrinsics.width * self.intrinsics.height
         if len(self.centikelvin) != expected:
             raise ValueError(f"centikelvin holds {len(self.centikelvin)} bytes, expected {expected}")
+
+
+MAX_LIDAR_BEAMS = 4096
+LIDAR_NO_RETURN = 0
+"""`LidarScan.ranges_mm` value of a beam that hit nothing within range."""
+
+
+@message
+class LidarScan:
+    """One planar 360 degree lidar scan (`robot/{id}/sensor/lidar`), from the head's lidar.
+
+    Beam i points at yaw + angle_min + i * angle_increment in the facility frame's xy plane,
+    from `origin`.
+
+    Attributes:
+        robot_id: the robot.
+        stamp: fleet time of the scan.
+        origin: the sensor in the facility frame, metres.
+        yaw: the sensor's heading, radians.
+        angle_min: the first beam's angle from the heading, radians.
+        angle_increment: between beams, radians.
+        range_max: returns beyond this are dropped, metres.
+        ranges_mm: little-endian uint16 per beam, millimetres; LIDAR_NO_RETURN where nothing
+            was hit within range_max.
+    """
+
+    robot_id: str
+    stamp: float = bounded(lo=0.0)
+    origin: tuple[float, float, float]
+    yaw: float = bounded(lo=-10.0, hi=10.0)
+    angle_min: float = bounded(lo=-7.0, hi=7.0)
+    angle_increment: float = bounded(lo=1e-4, hi=1.0)
+    range_max: float = bounded(lo=0.1, hi=65.0)
+    ranges_mm: bytes = bounded(max_len=2 * MAX_LIDAR_BEAMS)
+
+    def __post_init__(self) -> None:
+        check_id(self.robot_id, "robot_id")
+        if not all(math.isfinite(c) for c in self.origin):
+            raise ValueError(f"lidar origin {self.origin} is not finite")
+        if len(self.ranges_mm) % 2:
+            raise ValueError(f"ranges_mm holds {len(self.ranges_mm)} bytes, not whole uint16 beams")
 
 
 @message

@@ -47,6 +47,7 @@ from shared.messages import (
     ClockTick,
     GoalTask,
     IntruderSighting,
+    LidarScan,
     Notification,
     Odometry,
     PatrolTask,
@@ -108,6 +109,8 @@ _MINIMAL = {
     ThermalFrame: lambda rid: ThermalFrame(robot_id=rid, stamp=5.0, intrinsics=CameraIntrinsics(
         width=4, height=3, fx=2.0, fy=2.0, cx=2.0, cy=1.5), camera_position=(0.0, 0.0, 1.2),
         camera_rotation=(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0), centikelvin=b"\x10\x75" * 12),
+    LidarScan: lambda rid: LidarScan(robot_id=rid, stamp=5.0, origin=(1.0, 1.0, 1.35), yaw=0.0, angle_min=-math.pi,
+                                     angle_increment=math.pi / 4, range_max=20.0, ranges_mm=b"\x10\x27" * 8),
     GoalTask: lambda rid: GoalTask(robot_id=rid, task_id="goal-1", stamp=5.0, kind="perimeter", goal=(1.0, 2.0),
                                    face=(2.0, 2.0)),
     TraceStep: lambda rid: TraceStep(robot_id=rid, response_id=f"{rid}-1", step=1, stamp=5.0, reasoner="planner",
@@ -128,7 +131,7 @@ def _subscribed_keys() -> list[tuple[str, type]]:
         out += [(KEYS.state(rid), RobotState), (KEYS.pose(rid), RobotPose), (KEYS.path(rid), RobotPath),
                 (KEYS.sensor(rid, "odom"), Odometry),
                 (KEYS.sensor(rid, "rgbd"), RgbdFrame), (KEYS.sensor(rid, "thermal"), ThermalFrame),
-                (KEYS.cmd_vel(rid), VelocityCommand), (KEYS.task(rid), PatrolTask), (KEYS.goal(rid), GoalTask),
+                (KEYS.sensor(rid, "lidar"), LidarScan), (KEYS.cmd_vel(rid), VelocityCommand), (KEYS.task(rid), PatrolTask), (KEYS.goal(rid), GoalTask),
                 (KEYS.checkpoint(rid), CheckpointVisit), (KEYS.trace(rid), TraceStep),
                 (KEYS.intruder(rid), IntruderSighting)]
     for aid in ("g1_0-1", "g1_1-7", "nobody-3"):
@@ -563,7 +566,7 @@ def test_fleet_survives_a_storm_of_hostile_messages(tmp_path: Path) -> None:
         }
         for who, tag in tags.items():
             assert any(tag in line for line in drops), (who, drops[:5], drops[-5:])
-        for family in ("/sensor/thermal", "/goal", "/trace", "/intruder", "/notify/", "/bms/state"):
+        for family in ("/sensor/thermal", "/sensor/lidar", "/goal", "/trace", "/intruder", "/notify/", "/bms/state"):
             assert any(f"on {KEYS.prefix}/" in line and family in line for line in drops), family
         print(f"drops logged: {len(drops)}; "
               + ", ".join(f"{who} {sum(tag in line for line in drops)}" for who, tag in tags.items()))

@@ -15,7 +15,7 @@ from fleet.sim import EXIT_NO_PARTICIPANTS, SimConfig, Simulator, parse_args, ru
 from shared.codec import encode
 from shared.facility import load_facility
 from shared.keys import Keys
-from shared.messages import ClockTick, Odometry, RgbdFrame, SimStatus, TickDone, Twist2D, VelocityCommand
+from shared.messages import ClockTick, LidarScan, Odometry, RgbdFrame, SimStatus, TickDone, Twist2D, VelocityCommand
 from shared.transport import DropCounter, TransportConfig, open_session, typed_handler
 from tests.support.procs import endpoint, free_port, process, wait_port
 
@@ -48,6 +48,7 @@ def test_sync_run_ticks_senses_moves_and_finishes() -> None:
             ticks, sub_t = _subscribe(s, keys.clock, ClockTick, drops)
             odoms, sub_o = _subscribe(s, keys.sensor("g1_0", "odom"), Odometry, drops)
             frames, sub_f = _subscribe(s, keys.sensor("g1_0", "rgbd"), RgbdFrame, drops)
+            scans, sub_l = _subscribe(s, keys.sensor("g1_0", "lidar"), LidarScan, drops)
             statuses, sub_s = _subscribe(s, keys.sim_status, SimStatus, drops)
             # Take part only once subscribed, so tick 0 cannot be missed.
             token = s.liveliness().declare_token(keys.sync_participant("g1_0"))
@@ -64,8 +65,8 @@ def test_sync_run_ticks_senses_moves_and_finishes() -> None:
             while not final.finished:
                 final = statuses.get(timeout=TIMEOUT)
             assert sim.wait(timeout=TIMEOUT) == 0, sim.stdout.read()
-            odom, rgbd = _drain(odoms), _drain(frames)
-            for sub in (sub_t, sub_o, sub_f, sub_s):
+            odom, rgbd, lidar = _drain(odoms), _drain(frames), _drain(scans)
+            for sub in (sub_t, sub_o, sub_f, sub_s, sub_l):
                 sub.undeclare()
             token.undeclare()
         log = sim.stdout.read()
@@ -81,6 +82,11 @@ def test_sync_run_ticks_senses_moves_and_finishes() -> None:
     depth = cv2.imdecode(np.frombuffer(rgbd[0].depth_png, np.uint8), cv2.IMREAD_UNCHANGED)
     rgb = cv2.imdecode(np.frombuffer(rgbd[0].rgb_jpeg, np.uint8), cv2.IMREAD_COLOR)
     assert depth.shape == (120, 160) and depth.dtype == np.uint16 and rgb.shape == (120, 160, 3)
+    assert [s.stamp for s in lidar] == pytest.approx([0.1 * i for i in range(20)])
+    ranges = np.frombuffer(lidar[-1].ranges_mm, "<u2") / 1000.0
+    assert len(ranges) == 720 and lidar[-1].origin[:2] == pytest.approx((end.x, end.y), abs=0.1)
+    hits = ranges[ranges > 0]
+    assert 0.3 < hits.min() and np.median(hits) < 20.0  # the plant round the robot, not itself
     assert final.finished and final.tick == 40 and final.stamp == pytest.approx(2.0)
     (stats,) = final.robots
     assert stats.robot_id == "g1_0" and stats.distance > 0.3 and stats.collisions == 0
@@ -139,6 +145,7 @@ def test_sync_gives_up_when_participants_do_not_join(capsys) -> None:
     (["--duration", "-2"], "--duration"),
     (["--sync-participants", "2"], "needs --sync"),
     (["--camera-width", "4"], "--camera-width"),
+    (["--lidar-rate", "0"], "--lidar-rate"),
     (["--facility", "no_such_plant"], "no facility named"),
     (["--g1-model", "/nonexistent.xml"], "no such file"),
     (["--locomotion", "hovercraft"], "invalid choice"),
@@ -155,5 +162,6 @@ def test_defaults() -> None:
     config, transport = parse_args([])
     assert (config.robots, config.robot_ids, config.dt, config.camera_every, config.participants) == (
         3, ["g1_0", "g1_1", "g1_2"], 0.05, 4, 4)
+    assert (config.lidar, config.lidar_every, config.lidar_config.beams) == (True, 2, 720)
     assert (config.camera.width, config.camera.height, config.total_ticks) == (160, 120, None)
     assert transport.mode == "peer" and not transport.multicast_scouting

@@ -64,6 +64,8 @@ def _message_strategy(cls: type) -> st.SearchStrategy:
             **fields, "intrinsics": st.just(k), "centikelvin": st.just(b"\x10\x6b" * (k.width * k.height))}))
     if cls in (messages.LowState, messages.LowCmd):
         return _low_level_strategy(cls)
+    if cls is messages.LidarScan:  # whole uint16 beams
+        fields["ranges_mm"] = st.binary(max_size=64).map(lambda b: b[: len(b) // 2 * 2])
     return st.builds(cls, **fields)
 
 
