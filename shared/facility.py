@@ -105,6 +105,10 @@ class Zone:
         """Metres from (x, y) to the zone: 0 inside, else to its nearest edge."""
         return 0.0 if self.contains(x, y) else _distance_to_polyline((x, y), self.polygon + self.polygon[:1])
 
+    def depth(self, x: float, y: float) -> float:
+        """Metres from (x, y) inside the zone to its nearest edge; 0 outside."""
+        return _distance_to_polyline((x, y), self.polygon + self.polygon[:1]) if self.contains(x, y) else 0.0
+
 
 @dataclass(frozen=True)
 class Valve:

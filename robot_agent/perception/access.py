@@ -7,7 +7,8 @@ authorised worker into it at 3 a.m., so we read the last two terms as one ("not 
     alert = ruled(zone) ∧ ¬(known ∧ authorized ∧ role ∈ rule.roles ∧ hour ∈ rule.hours)
 
 - ruled(zone): the point lies in a zone with an `AccessRule` (the facility's restricted
-  zones). Outside every zone, or in a zone without a rule, nobody alerts.
+  zones), at least `EDGE_M` inside it. Outside every zone, or in a zone without a rule,
+  nobody alerts.
 - known: the personnel database matched the person (cosine >= threshold). An unknown person
   is never allowed in a ruled zone, whatever the hour.
 - authorized: the enrolled person's flag (a revoked badge or a visitor is enrolled but not
@@ -25,6 +26,10 @@ from dataclasses import dataclass
 
 from robot_agent.memory.personnel import Match
 from shared.facility import AccessRule, Facility
+
+
+EDGE_M = 0.5
+"""How far inside a ruled zone a person must stand to be in it (`check_access`'s margin)."""
 
 
 @dataclass(frozen=True)
@@ -45,16 +50,20 @@ def within_hours(hour: float, hours: tuple[float, float]) -> bool:
 
 
 def check_access(facility: Facility, xy: tuple[float, float], hour: float,
-                 who: Match | str | None) -> AccessDecision:
+                 who: Match | str | None, margin_m: float = EDGE_M) -> AccessDecision:
     """Decide whether a person at world `xy` (metres) at `hour` (0..24) raises an intruder alert.
 
     `who` is the personnel database's Match, or a role (a known, authorised person with that
-    role: scenario ground truth), or None (nobody recognised)."""
+    role: scenario ground truth), or None (nobody recognised). A person less than `margin_m`
+    inside a ruled zone is at its edge, not in it: a position measured to a few decimetres puts
+    a worker walking past a restricted room's door inside the room."""
     if not math.isfinite(hour):
         raise ValueError(f"hour {hour} is not finite")
     zone = facility.zone_at(float(xy[0]), float(xy[1]))
     if zone is None or zone.access is None:
         return AccessDecision(False, zone.id if zone else None, "open area" if zone is None else "open zone")
+    if zone.depth(float(xy[0]), float(xy[1])) < margin_m:
+        return AccessDecision(False, zone.id, "at the zone's edge")
     rule: AccessRule = zone.access
     if isinstance(who, str):
         who = Match(person_id=who, similarity=1.0, role=who, authorized=True)

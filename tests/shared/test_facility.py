@@ -103,3 +103,5 @@ def test_a_zones_distance_is_zero_inside_and_to_the_nearest_edge_outside() -> No
     assert room.distance(50.0, 6.0) == 0.0
     assert room.distance(43.3, 8.0) == pytest.approx(0.7)  # west of its wall
     assert room.distance(40.0, 15.0) == pytest.approx(5.0)  # off its north-west corner: 3-4-5
+    assert room.depth(44.3, 6.0) == pytest.approx(0.3)  # just in at its door
+    assert room.depth(50.0, 6.0) == pytest.approx(6.0) and room.depth(43.3, 8.0) == 0.0

@@ -75,3 +75,12 @@ def test_within_hours(hour, hours, inside):
 def test_rejects_non_finite_hour(facility):
     with pytest.raises(ValueError, match="hour"):
         check_access(facility, CHEMICAL, float("nan"), None)
+
+
+def test_a_person_in_a_restricted_rooms_doorway_is_at_its_edge_not_in_it(facility):
+    # The chemical storage's south door spans x 50-52 on y = 26; measured positions scatter by decimetres.
+    for y in (26.0, 26.3):
+        decision = check_access(facility, (51.0, y), 12.0, None)
+        assert not decision.alert and decision.reason == "at the zone's edge"
+    assert check_access(facility, (51.0, 26.6), 12.0, None).alert
+    assert check_access(facility, (51.0, 26.3), 12.0, None, margin_m=0.0).alert
