@@ -30,6 +30,7 @@ from robot_agent.decision.context import Percepts, ToolContext
 from robot_agent.decision.fire_zones import FireZones
 from robot_agent.decision.hazard_watch import HazardAlert, HazardWatch
 from robot_agent.decision.orchestra import default_orchestra
+from robot_agent.decision.glance import Glance
 from robot_agent.decision.goals import HeldGoal
 from robot_agent.decision.patrol import Patrol
 from robot_agent.decision.react import Budget
@@ -41,6 +42,7 @@ from robot_agent.memory.baselines import BaselineStore
 from robot_agent.memory.personnel import PersonnelDatabase
 from robot_agent.perception.depth import DepthDecodeError, obstacle_points
 from robot_agent.perception.fire_smoke import FireSmokeDetector
+from robot_agent.perception.lidar_people import LidarPeople, LidarScanError
 from robot_agent.perception.pipeline import FrameError, Perception, Sighting
 from robot_agent.perception.reid import ReidEncoder
 from robot_agent.perception.thermal import ThermalFrameError
@@ -59,7 +61,7 @@ from shared.g1 import G1_BODY_RADIUS, G1_MAX_LATERAL_SPEED, G1_MAX_YAW_RATE, G1_
 from shared.keys import Keys
 from shared.messages import (
     MAX_RECENT_VISITS, Alert, CheckpointVisit, ClockTick, Odometry, PatrolTask, Pose2D, RgbdFrame,
-    GoalTask, RobotPose, RobotState, ThermalFrame, TraceStep, check_id,
+    GoalTask, LidarScan, RobotPose, RobotState, ThermalFrame, TraceStep, check_id,
 )
 from shared.signing import KeyFileError, key_of
 from shared.transport import DropCounter, add_transport_args, open_session, put, transport_from_args, typed_handler
@@ -183,6 +185,7 @@ class _Inbox:
         self.odom: Odometry | None = None
         self.frame: RgbdFrame | None = None
         self.thermal: ThermalFrame | None = None
+        self.lidar: LidarScan | None = None
         self._tasks: list[PatrolTask] = []
         self._goals: list[GoalTask] = []
         self._poses: dict[str, deque[RobotPose]] = {}
@@ -193,11 +196,15 @@ class _Inbox:
             self._lock.notify_all()
 
     def wait_sensors(self, kinds: list[str], stamp: float, timeout: float) -> bool:
-        """Wait until odometry (and RGB-D and thermal frames, if listed) stamped `stamp` or later are in."""
+        """Wait until odometry (and RGB-D frames, thermal frames and lidar scans, if listed)
+        stamped `stamp` or later are in."""
+        def fresh(msg: Odometry | RgbdFrame | ThermalFrame | LidarScan | None) -> bool:
+            return msg is not None and msg.stamp >= stamp
+
         def arrived() -> bool:
-            return ((self.odom is not None and self.odom.stamp >= stamp)
-                    and ("rgbd" not in kinds or (self.frame is not None and self.frame.stamp >= stamp))
-                    and ("thermal" not in kinds or (self.thermal is not None and self.thermal.stamp >= stamp)))
+            return (fresh(self.odom) and ("rgbd" not in kinds or fresh(self.frame))
+                    and ("thermal" not in kinds or fresh(self.thermal))
+                    and ("lidar" not in kinds or fresh(self.lidar)))
 
         with self._lock:
             return self._lock.wait_for(arrived, timeout)
@@ -264,6 +271,9 @@ class Agent:
         self.alerts = AlertSender(session, keys, rid, state_dir=config.state_dir)
         self.watch = HazardWatch(facility, rid, utc_offset_h=config.utc_offset_h)
         self.shadow = Shadow(rid, facility)
+        self.glance = Glance(rid, facility)
+        self.lidar_people = LidarPeople(static)
+        self._last_scan_stamp = -1.0
         self.perception, self._personnel = None, None
         if config.perception:
             encoder = ReidEncoder()
@@ -308,6 +318,8 @@ class Agent:
                 RgbdFrame, lambda _k, m: inbox.put("frame", m), self.drops)),
             session.declare_subscriber(keys.sensor(rid, "thermal"), typed_handler(
                 ThermalFrame, lambda _k, m: inbox.put("thermal", m), self.drops)),
+            session.declare_subscriber(keys.sensor(rid, "lidar"), typed_handler(
+                LidarScan, lambda _k, m: inbox.put("lidar", m), self.drops)),
             session.declare_subscriber(keys.task(rid), typed_handler(
                 PatrolTask, lambda _k, m: inbox.put_task(m), self.drops)),
             session.declare_subscriber(keys.goal(rid), typed_handler(
@@ -362,6 +374,7 @@ class Agent:
             self._publish_state(tick.tick, odom, now)
             return
         self.fire_zones.take_in(now)
+        self._scan(now)
         looked = None
         if frame is not None and frame.stamp > self._last_frame_stamp:
             self._last_frame_stamp = frame.stamp
@@ -416,6 +429,19 @@ class Agent:
             self._alert(a, now, rgb_jpeg=frame.rgb_jpeg)
         return frame.stamp, sightings
 
+    def _scan(self, now: float) -> None:
+        """The person-sized things in a lidar scan not taken in before, for the glance."""
+        scan = self._inbox.lidar
+        if self.perception is None or scan is None or scan.stamp <= self._last_scan_stamp:
+            return
+        self._last_scan_stamp = scan.stamp
+        try:
+            things = self.lidar_people.find(scan)
+        except LidarScanError as exc:
+            self.drops.drop(self.keys.sensor(self.config.robot_id, "lidar"), exc)
+            return
+        self.glance.observe(now, things, list(self._inbox.fleet(now, self.config.robot_id).values()))
+
     def _inspect_pipes(self, checkpoint_id: str, now: float) -> None:
         """At a checkpoint: the latest thermal frame against the view's baseline."""
         frame = self._inbox.thermal
@@ -446,13 +472,15 @@ class Agent:
     def _drive(self, pose: tuple[float, float, float], velocity: tuple[float, float, float],
                now: float) -> tuple[float, float, float]:
         """This tick's command: out of a closed zone first, then the leading response, then the
-        control center's goal, then an unknown person to keep in sight, else the patrol."""
+        control center's goal, then an unknown person to keep in sight, then somebody the lidar
+        sees and the camera has not named, else the patrol."""
         exit_walk = self._keep_out(pose)
         driver = self.responder.driver()
         held = self.held.intent(pose[:2])
-        shadow = (self.shadow.update(now, self.watch, pose[:2])
-                  if self.perception is not None and driver is None and held is None else None)
-        if exit_walk is not None or driver is not None or held is not None or shadow is not None:
+        free = self.perception is not None and driver is None and held is None
+        shadow = self.shadow.update(now, self.watch, pose[:2]) if free else None
+        glance = self.glance.update(now, self.watch, pose[:2]) if free and shadow is None else None
+        if any(x is not None for x in (exit_walk, driver, held, shadow, glance)):
             self.patrol.goal_since = now  # the patrol's clock for the next checkpoint waits too
         if exit_walk is not None:
             return self.legs.drive(KEEP_OUT, exit_walk, pose, velocity)
@@ -462,6 +490,8 @@ class Agent:
             return self.legs.drive(self.held, held, pose, velocity)
         if shadow is not None:
             return self.legs.drive(self.shadow, shadow, pose, velocity)
+        if glance is not None:
+            return self.legs.drive(self.glance, glance, pose, velocity)
         return self._patrol(pose, velocity, now)
 
     def _keep_out(self, pose: tuple[float, float, float]) -> Intent | None:

@@ -89,7 +89,7 @@ class Shadow:
             self._pick_up(now, people, known)
         if self.track_id is not None:
             lost = self.track_id not in people and now - self._last.last_seen > SEARCH_S
-            if lost and self.look is None and (look := self._look_into(now)) is not None:
+            if lost and self.look is None and (look := look_into(self.facility, self._last.position, now)) is not None:
                 self.look = look
                 log.info("%s: lost %s near %s: looks in there from (%.1f, %.1f)", self.robot_id, self.track_id,
                          look.zone.id, *look.post)
@@ -115,7 +115,7 @@ class Shadow:
         person = _ahead(self._last, now)
         if self._intent is None or self._aim is None or math.dist(person, self._aim) > REAIM_M:
             self._aim = person
-            self._intent = Intent(goal=_approach(xy, person), face=person)
+            self._intent = Intent(goal=approach(xy, person), face=person)
         elif self._intent.blocked:  # no way nearer (a machine between): watch from here
             self._intent = Intent(face=person)
         else:
@@ -132,18 +132,6 @@ class Shadow:
             self._done.add(self.track_id)
             self.track_id = min(near, key=lambda t: math.dist(t.position, guess)).track_id
             self._last = people[self.track_id]
-
-    def _look_into(self, now: float) -> ZoneLook | None:
-        """A look into the nearest restricted zone within SUSPECT_M of where the person was last
-        seen, from its checkpoint nearest to there; None without such a zone and checkpoint."""
-        where = self._last.position
-        zones = sorted((z for z in self.facility.zones if z.access is not None and z.distance(*where) <= SUSPECT_M),
-                       key=lambda z: z.distance(*where))
-        for zone in zones:
-            posts = [cp.position for cp in self.facility.checkpoints if zone.contains(*cp.position)]
-            if posts:
-                return ZoneLook(zone, min(posts, key=lambda p: math.dist(p, where)), now)
-        return None
 
     def alerted(self, hazard: str, track_id: str) -> None:
         """An alert went out: the person shadowed, or anybody found by the look into a zone, is an
@@ -191,16 +179,29 @@ class ZoneLook:
         return self._heading >= LOOKS or blocked or now - self.since > ZONE_LOOK_S
 
 
+def look_into(facility: Facility, where: tuple[float, float], now: float) -> ZoneLook | None:
+    """A look into the nearest restricted zone within SUSPECT_M of `where` (a person was last
+    seen there), from its checkpoint nearest to there; None without such a zone and checkpoint."""
+    zones = sorted((z for z in facility.zones if z.access is not None and z.distance(*where) <= SUSPECT_M),
+                   key=lambda z: z.distance(*where))
+    for zone in zones:
+        posts = [cp.position for cp in facility.checkpoints if zone.contains(*cp.position)]
+        if posts:
+            return ZoneLook(zone, min(posts, key=lambda p: math.dist(p, where)), now)
+    return None
+
+
 def _ahead(track: Track, now: float) -> tuple[float, float]:
     """Where the track's person should be now, walking on as they were (at most SEARCH_S ahead)."""
     dt = min(max(now - track.t, 0.0), SEARCH_S)
     return track.position[0] + track.velocity[0] * dt, track.position[1] + track.velocity[1] * dt
 
 
-def _approach(xy: tuple[float, float], person: tuple[float, float]) -> tuple[float, float] | None:
-    """The point SHADOW_RANGE_M short of the person on the line from the robot; None when nearer."""
+def approach(xy: tuple[float, float], person: tuple[float, float],
+             range_m: float = SHADOW_RANGE_M) -> tuple[float, float] | None:
+    """The point `range_m` short of the person on the line from the robot; None when nearer."""
     d = math.dist(xy, person)
-    if d <= SHADOW_RANGE_M:
+    if d <= range_m:
         return None
-    u = (d - SHADOW_RANGE_M) / d
+    u = (d - range_m) / d
     return xy[0] + u * (person[0] - xy[0]), xy[1] + u * (person[1] - xy[1])

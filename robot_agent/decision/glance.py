@@ -1,0 +1,201 @@
+"""Look at whoever the lidar sees and the camera has not named yet (L4).
+
+The head camera sees 73 degrees across, and a patrolling robot walks past a person beside or
+behind it without knowing they were there: an intruder crossing the plant is then found only
+once a later round reaches the room they went into. The lidar sees all round
+(`robot_agent.perception.lidar_people`), but it cannot tell a worker from an intruder. So the
+robot tracks the lidar's person-sized things (`LidarTrack`) and, when one within `GLANCE_M` is
+not named yet, turns to face it and walks to within `IDENTIFY_M`, where the camera can name
+them. A lidar track is named when a camera person track near it has been identified: a known
+person (the patrol goes on), or an unknown one with the votes `Shadow` needs (it takes over and
+keeps them in sight). A thing the camera faces from near for `CHECK_S` without seeing a person
+is no person (a trolley, a robot whose pose is late); one not named within `GLANCE_MAX_S` is
+given up on. A track lost before it was named (round a wall, through a door) within 8 m of a
+restricted zone is looked for inside it, as the shadow looks for a person it lost
+(`shadow.look_into`). Either way the robot does not look at that track again, nor at a track that starts
+where a done one was lost (`REMEMBER_S`: a worker walking out from behind a machine). A track
+nearer another robot of the fleet is that robot's to look at.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import math
+from dataclasses import dataclass, field
+
+from robot_agent.action.legs import Intent
+from robot_agent.decision.hazard_watch import HazardWatch
+from robot_agent.decision.shadow import MIN_VOTES, REAIM_M, ZoneLook, approach, look_into
+from shared.facility import Facility
+
+log = logging.getLogger(__name__)
+
+GLANCE_M = 15.0
+"""Lidar tracks farther than this are left alone: by the time the robot got there they are gone."""
+IDENTIFY_M = 6.0
+"""The robot walks to within this of the thing: a person is about 24 px tall at 6 m, enough to name."""
+NAMED_M = 1.5
+"""A camera person track this near a lidar track sees the same person."""
+CAMERA_FRESH_S = 1.0
+"""A camera track last seen longer ago than this says nothing about where the lidar track is now."""
+ASSOCIATE_M = 0.8
+"""A scan's thing this near a lidar track's last position continues it, plus `WALK_MPS` for each
+second the track went unseen."""
+WALK_MPS = 1.5
+LOST_S = 3.0
+"""A lidar track unseen this long is dropped (behind a machine for longer)."""
+REMEMBER_S = 15.0
+"""A done track dropped this long ago still marks a new track that starts where it could have
+walked to (`ASSOCIATE_M` plus `WALK_MPS` a second) as done."""
+PEER_M = 1.2
+"""A thing this near another robot's reported position is that robot (poses come at 2 Hz)."""
+CHECK_S = 2.0
+"""Facing a thing from within IDENTIFY_M this long without a camera person track near it: no person."""
+GLANCE_MAX_S = 20.0
+"""Longest a robot spends on one lidar track."""
+
+
+@dataclass
+class LidarTrack:
+    """Something person-sized the lidar follows from scan to scan.
+
+    Attributes:
+        track_id: "lidar-N", this robot's own.
+        position: where the last scan saw it.
+        last_seen: fleet time of that scan.
+        done: named, no person, or given up on: not looked at again.
+    """
+
+    track_id: str
+    position: tuple[float, float]
+    last_seen: float
+    done: bool = False
+
+
+@dataclass
+class Glance:
+    """This robot's lidar tracks and the one it is turning to, if any.
+
+    Attributes:
+        robot_id: for the log.
+        facility: the restricted zones a lost target is looked for in.
+        tracks: the live lidar tracks.
+        target: the track being looked at; None while none is.
+        look: the look into a restricted zone the target was lost near; None while not looking.
+    """
+
+    robot_id: str
+    facility: Facility
+    look: ZoneLook | None = None
+    tracks: list[LidarTrack] = field(default_factory=list)
+    target: LidarTrack | None = None
+    _gone: list[LidarTrack] = field(default_factory=list)
+    """Done tracks dropped within REMEMBER_S."""
+    _peers: list[tuple[float, float]] = field(default_factory=list)
+    _since: float = 0.0
+    _near_since: float | None = None
+    _intent: Intent | None = None
+    _aim: tuple[float, float] | None = None
+    _ids: itertools.count = field(default_factory=itertools.count)
+
+    def observe(self, now: float, things: list[tuple[float, float]], peers: list[tuple[float, float]]) -> None:
+        """Take in one scan's person-sized things (`LidarPeople.find`), less the fleet's robots
+        (`peers`: their positions)."""
+        self._peers = peers
+        self._gone = [t for t in self._gone if now - t.last_seen <= REMEMBER_S]
+        self._gone += [t for t in self.tracks if now - t.last_seen > LOST_S and t.done]
+        self.tracks = [t for t in self.tracks if now - t.last_seen <= LOST_S]
+        free = list(self.tracks)
+        for xy in things:
+            if any(math.dist(xy, p) <= PEER_M for p in peers):
+                continue
+            near = [t for t in free if _reaches(t, xy, now)]
+            if near:
+                track = min(near, key=lambda t: math.dist(t.position, xy))
+                free.remove(track)
+                track.position, track.last_seen = xy, now
+            else:
+                done = any(_reaches(t, xy, now) for t in self._gone)
+                self.tracks.append(LidarTrack(f"lidar-{next(self._ids)}", xy, now, done=done))
+        if self.target is not None and self.target not in self.tracks and self.look is None:
+            self.target.done = True
+            self.look = look_into(self.facility, self.target.position, now)
+            if self.look is None:
+                log.info("%s: lost lidar track %s", self.robot_id, self.target.track_id)
+                self._release()
+            else:
+                log.info("%s: lost lidar track %s near %s: looks in there from (%.1f, %.1f)", self.robot_id,
+                         self.target.track_id, self.look.zone.id, *self.look.post)
+
+    def update(self, now: float, watch: HazardWatch, xy: tuple[float, float]) -> Intent | None:
+        """The legs' intent now, from `xy`: facing and nearing the track looked at; None: nothing to look at."""
+        named = self._named(now, watch)
+        for t in self.tracks:
+            if t.track_id in named:
+                t.done = True
+        if self.look is not None:
+            if not self.look.over(now):
+                return self.look.intent(now, xy)
+            log.info("%s: nobody found in %s", self.robot_id, self.look.zone.id)
+            self._release()
+        if self.target is not None:
+            why = (named.get(self.target.track_id) or self._no_person(now, watch, xy)
+                   or ("given up" if now - self._since > GLANCE_MAX_S else None))
+            if why is not None:
+                log.info("%s: lidar track %s at (%.1f, %.1f): %s", self.robot_id, self.target.track_id,
+                         *self.target.position, why)
+                self.target.done = True
+                self._release()
+        if self.target is None:
+            todo = [t for t in self.tracks if not t.done and math.dist(t.position, xy) <= GLANCE_M
+                    and all(math.dist(t.position, p) >= math.dist(t.position, xy) for p in self._peers)]
+            if not todo:
+                return None
+            self.target, self._since = min(todo, key=lambda t: math.dist(t.position, xy)), now
+            log.info("%s: looks at lidar track %s at (%.1f, %.1f)", self.robot_id, self.target.track_id,
+                     *self.target.position)
+        where = self.target.position
+        if self._intent is None or self._aim is None or math.dist(where, self._aim) > REAIM_M:
+            self._aim = where
+            self._intent = Intent(goal=approach(xy, where, IDENTIFY_M - 1.0), face=where)
+        elif self._intent.blocked:
+            self._intent = Intent(face=where)
+        else:
+            self._intent.face = where
+        return self._intent
+
+    def _named(self, now: float, watch: HazardWatch) -> dict[str, str]:
+        """Lidar track id -> who the camera says is there, for the tracks a camera person track
+        near them names: a known person, or an unknown one with MIN_VOTES."""
+        who = watch.identities()
+        people = [t for t in watch.tracker.tracks(include_tentative=True)
+                  if t.kind == "person" and now - t.last_seen <= CAMERA_FRESH_S and t.track_id in who]
+        out = {}
+        for lt in self.tracks:
+            for p in people:
+                match, votes = who[p.track_id]
+                if math.dist(lt.position, p.position) <= NAMED_M and (match.person_id is not None or votes >= MIN_VOTES):
+                    out[lt.track_id] = f"{match.person_id}" if match.person_id else "an unknown person"
+        return out
+
+    def _no_person(self, now: float, watch: HazardWatch, xy: tuple[float, float]) -> str | None:
+        """'no person' once the robot has faced the target from within IDENTIFY_M for CHECK_S
+        and no camera person track is near it."""
+        where = self.target.position
+        close = (self._intent is not None and self._intent.arrived and math.dist(xy, where) <= IDENTIFY_M)
+        seen = any(t.kind == "person" and now - t.last_seen <= CAMERA_FRESH_S and math.dist(t.position, where) <= NAMED_M
+                   for t in watch.tracker.tracks(include_tentative=True))
+        if not close or seen:
+            self._near_since = None
+            return None
+        self._near_since = now if self._near_since is None else self._near_since
+        return "no person" if now - self._near_since >= CHECK_S else None
+
+    def _release(self) -> None:
+        self.target, self._intent, self._aim, self._near_since, self.look = None, None, None, None, None
+
+
+def _reaches(track: LidarTrack, xy: tuple[float, float], now: float) -> bool:
+    """Whether whoever the track follows could stand at `xy` now."""
+    return math.dist(track.position, xy) <= ASSOCIATE_M + WALK_MPS * (now - track.last_seen)
