@@ -280,7 +280,8 @@ class Agent:
             if config.personnel_db is not None:
                 self._personnel = PersonnelDatabase(config.personnel_db, encoder)
             detector = YoloOnnxDetector(config.yolo_onnx) if config.yolo_onnx else FireSmokeDetector()
-            self.perception = Perception(detector, encoder, self._personnel, thermal_fires=ThermalFireFinder(facility))
+            fires = ThermalFireFinder(facility)
+            self.perception = Perception(detector, encoder, self._personnel, thermal_fires=fires, solids=fires.solids)
         state_dir = Path(config.state_dir) if config.state_dir else default_state_dir(rid)
         self.thermal_watch = ThermalWatch(facility, BaselineStore(state_dir / "baselines"))
         self.now = 0.0

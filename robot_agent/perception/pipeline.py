@@ -27,6 +27,7 @@ from robot_agent.perception.depth import decode_depth_mm
 from robot_agent.perception.detection import DETECTION_KINDS, Detection, severity
 from robot_agent.perception.fire_smoke import FireSmokeDetector
 from robot_agent.perception.localize import floor_point, localize, localize_mask, mask_points, project
+from robot_agent.perception.map_rays import MapSolids
 from robot_agent.perception.reid import ReidEncoder
 from robot_agent.perception.thermal import decode_frame
 from robot_agent.perception.thermal_fire import ThermalFireFinder
@@ -120,6 +121,33 @@ def decode_rgb(frame: RgbdFrame) -> npt.NDArray[np.uint8]:
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
 
+PERSON_HEAD_Z = 1.6
+"""Metres: the height of the level ray `in_front_of_solids` casts."""
+BEHIND_SOLID_M = 0.3
+"""A person moved in front of a solid stands this far before it (a body's half depth)."""
+
+
+def in_front_of_solids(solids: MapSolids, camera: tuple[float, float, float],
+                       point: tuple[float, float, float]) -> tuple[float, float, float]:
+    """A person placed behind a wall or machine of the plan, seen from `camera`, moved to
+    `BEHIND_SOLID_M` in front of it (else `point` itself).
+
+    A person beyond the depth camera's range is placed where the box's bottom meets the floor,
+    and a box cut short by a table or a machine's edge puts them metres too far: in trials a
+    worker inside the quality lab was placed in the chemical storage, behind the lab's wall.
+    The ray runs level at `PERSON_HEAD_Z`: a person hidden up to the head is not seen at all."""
+    origin = np.array([camera[0], camera[1], PERSON_HEAD_Z])
+    ahead = np.array([point[0] - camera[0], point[1] - camera[1], 0.0])
+    dist = float(np.linalg.norm(ahead))
+    if dist <= BEHIND_SOLID_M:
+        return point
+    _, t = solids.first_hit(origin, (ahead / dist)[None, :])
+    if t[0] >= dist:
+        return point
+    keep = max(float(t[0]) - BEHIND_SOLID_M, 0.0) / dist
+    return camera[0] + keep * ahead[0], camera[1] + keep * ahead[1], point[2]
+
+
 class Perception:
     """Detector, re-id encoder and personnel database, run together on each frame.
 
@@ -130,7 +158,7 @@ class Perception:
 
     def __init__(self, detector: FireSmokeDetector | YoloOnnxDetector, encoder: ReidEncoder | None = None,
                  personnel: PersonnelDatabase | None = None, match_threshold: float = MATCH_THRESHOLD,
-                 thermal_fires: ThermalFireFinder | None = None) -> None:
+                 thermal_fires: ThermalFireFinder | None = None, solids: MapSolids | None = None) -> None:
         if not 0.0 < match_threshold <= 1.0:
             raise ValueError(f"match threshold {match_threshold} outside (0, 1]")
         self.detector = detector
@@ -138,6 +166,8 @@ class Perception:
         self.personnel = personnel
         self.match_threshold = match_threshold
         self.thermal_fires = thermal_fires
+        self.solids = solids
+        """The plan's walls and machines: a person placed behind one is placed in front of it."""
 
     def with_thermal(self, sightings: list[Sighting], frame: ThermalFrame) -> list[Sighting]:
         """An RGB-D frame's sightings less its cold fires, with the thermal frame's own fires
@@ -172,8 +202,11 @@ class Perception:
             if d.kind == "fire" and mask is not None and not _stands_up(frame, mask, depth):
                 continue
             density = self.detector.smoke_density(d, probs) if d.kind == "smoke" and probs is not None else ""
+            placed = self._place(frame, d, mask, depth)
+            if d.kind == "person" and placed is not None and self.solids is not None:
+                placed = in_front_of_solids(self.solids, frame.camera_position, placed)
             out.append(Sighting(d, 0.0 if d.kind == "person" else severity(d, k.width, k.height), density,
-                                self._place(frame, d, mask, depth), matches.get(id(d))))
+                                placed, matches.get(id(d))))
         return out
 
     @staticmethod

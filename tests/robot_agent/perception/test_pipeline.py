@@ -1,4 +1,5 @@
-"""The whole L1 on rendered frames: fires found and placed within 0.5 m, workers known, intruders not."""
+"""The whole L1 on rendered frames: fires found and placed within 0.5 m, workers known, intruders not;
+people placed behind a wall of the plan moved in front of it."""
 
 from __future__ import annotations
 
@@ -11,10 +12,12 @@ import pytest
 
 from robot_agent.memory.personnel import PersonnelDatabase, enroll_dataset
 from robot_agent.perception.fire_smoke import FireSmokeDetector
-from robot_agent.perception.pipeline import FrameError, Perception
+from robot_agent.perception.map_rays import MapSolids
+from robot_agent.perception.pipeline import BEHIND_SOLID_M, FrameError, Perception, in_front_of_solids
 from robot_agent.perception.reid import ReidEncoder
 from robot_agent.perception.score import rgbd_frame
 from shared.datasets import Dataset, box_iou
+from shared.facility import load_facility
 from tests.support.procs import REPO
 from tests.support.reid_data import ENROL, render_reid
 
@@ -161,3 +164,12 @@ def test_a_person_beyond_the_depth_range_is_placed_from_their_feet() -> None:
     people = [s for s in Perception(FireSmokeDetector()).rgbd(frame) if s.kind == "person"]
     assert len(people) == 1 and people[0].world is not None
     assert np.hypot(people[0].world[0] - 20.0, people[0].world[1] - 21.0) < 1.0
+
+
+def test_a_person_placed_behind_a_wall_is_moved_in_front_of_it() -> None:
+    solids = MapSolids(load_facility("default"))
+    camera = (36.0, 35.0, 1.2)  # in the quality lab, whose east wall stands at x = 42
+    x, y, z = in_front_of_solids(solids, camera, (45.2, 38.6, 0.9))  # in the chemical storage, beyond it
+    assert 41.0 < x < 42.0 - BEHIND_SOLID_M + 0.05 and z == 0.9
+    assert (y - 35.0) / (x - 36.0) == pytest.approx((38.6 - 35.0) / (45.2 - 36.0))  # on the same bearing
+    assert in_front_of_solids(solids, camera, (39.0, 37.0, 0.9)) == (39.0, 37.0, 0.9)  # in the room: kept
