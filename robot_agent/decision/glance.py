@@ -4,9 +4,11 @@ The head camera sees 73 degrees across, and a patrolling robot walks past a pers
 behind it without knowing they were there: an intruder crossing the plant is then found only
 once a later round reaches the room they went into. The lidar sees all round
 (`robot_agent.perception.lidar_people`), but it cannot tell a worker from an intruder. So the
-robot tracks the lidar's person-sized things (`LidarTrack`) and, when one within `GLANCE_M` is
-not named yet, turns to face it and walks to within `IDENTIFY_M`, where the camera can name
-them. A lidar track is named when a camera person track near it has been identified: a known
+robot tracks the lidar's person-sized things (`LidarTrack`) and, when one within `GLANCE_M`
+that stands within `APPROACH_M` of a restricted zone is not named yet, turns to face it and
+walks to within `IDENTIFY_M`, where the camera can name them. (Far from the restricted rooms
+nobody is an intruder yet, and the workers there would draw the robot from its patrol all
+day: in trials, most looks named workers on the production floor.) A lidar track is named when a camera person track near it has been identified: a known
 person (the patrol goes on), or an unknown one with the votes `Shadow` needs (it takes over and
 keeps them in sight). A thing the camera faces from near for `CHECK_S` without seeing a person
 is no person (a trolley, a robot whose pose is late); one not named within `GLANCE_MAX_S` is
@@ -14,7 +16,8 @@ given up on. A track lost before it was named (round a wall, through a door) wit
 restricted zone is looked for inside it, as the shadow looks for a person it lost
 (`shadow.look_into`). Either way the robot does not look at that track again, nor at a track that starts
 where a done one was lost (`REMEMBER_S`: a worker walking out from behind a machine). A track
-nearer another robot of the fleet is that robot's to look at.
+nearer another robot of the fleet (by `HANDOFF_M`, once it is being looked at) is that
+robot's to look at.
 """
 
 from __future__ import annotations
@@ -54,6 +57,11 @@ CHECK_S = 2.0
 """Facing a thing from within IDENTIFY_M this long without a camera person track near it: no person."""
 GLANCE_MAX_S = 20.0
 """Longest a robot spends on one lidar track."""
+APPROACH_M = 10.0
+"""Only things this near a restricted zone (metres to its edge) are looked at: the ways in."""
+HANDOFF_M = 1.0
+"""A track being looked at is left to another robot this much nearer to it (the fleet's poses
+arrive at 2 Hz: at the start every robot at the docks takes the first track it sees)."""
 
 
 @dataclass
@@ -140,8 +148,11 @@ class Glance:
             log.info("%s: nobody found in %s", self.robot_id, self.look.zone.id)
             self._release()
         if self.target is not None:
+            mine = math.dist(self.target.position, xy)
             why = (named.get(self.target.track_id) or self._no_person(now, watch, xy)
-                   or ("given up" if now - self._since > GLANCE_MAX_S else None))
+                   or ("given up" if now - self._since > GLANCE_MAX_S else None)
+                   or ("left to a nearer robot" if any(math.dist(self.target.position, p) < mine - HANDOFF_M
+                                                       for p in self._peers) else None))
             if why is not None:
                 log.info("%s: lidar track %s at (%.1f, %.1f): %s", self.robot_id, self.target.track_id,
                          *self.target.position, why)
@@ -149,6 +160,7 @@ class Glance:
                 self._release()
         if self.target is None:
             todo = [t for t in self.tracks if not t.done and math.dist(t.position, xy) <= GLANCE_M
+                    and self._near_a_way_in(t.position)
                     and all(math.dist(t.position, p) >= math.dist(t.position, xy) for p in self._peers)]
             if not todo:
                 return None
@@ -191,6 +203,9 @@ class Glance:
             return None
         self._near_since = now if self._near_since is None else self._near_since
         return "no person" if now - self._near_since >= CHECK_S else None
+
+    def _near_a_way_in(self, where: tuple[float, float]) -> bool:
+        return any(z.access is not None and z.distance(*where) <= APPROACH_M for z in self.facility.zones)
 
     def _release(self) -> None:
         self.target, self._intent, self._aim, self._near_since, self.look = None, None, None, None, None
