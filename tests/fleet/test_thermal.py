@@ -133,7 +133,7 @@ def test_thermal_rate_rounds_to_ticks_and_frames_are_listed() -> None:
             sim.advance()
     finally:
         sim.close()
-    assert kinds == [["odom", "rgbd", "thermal"], ["odom"], ["odom", "thermal"], ["odom"]]
+    assert kinds == [["lidar", "odom", "rgbd", "thermal"], ["odom"], ["lidar", "odom", "thermal"], ["odom"]]
 
 
 @pytest.mark.slow
