@@ -24,6 +24,8 @@ from shared.transport import DropCounter, put, typed_handler
 from tests.control_center.test_dispatch import dispatch_a_backup
 
 pytestmark = pytest.mark.slow
+UI_WAIT_MS = 60_000
+"""Bound on any wait for the page (software WebGL on a loaded 2-core box is slow); never asserted."""
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-background-networking", "--disable-component-update",
@@ -75,20 +77,20 @@ def test_two_browsers_see_one_acknowledgement(start_center, connect, free_port, 
                 for page in pages:
                     page.wait_for_function(
                         "() => ['g1_2-1', 'flames at the paint line', 'g1_2', 'open']"
-                        ".every(t => document.body.innerText.includes(t))", timeout=30_000)
+                        ".every(t => document.body.innerText.includes(t))", timeout=UI_WAIT_MS)
                 one, other = pages
                 button = one.get_by_role("button", name="Acknowledge")
                 button.click()  # no operator name yet: refused
                 one.wait_for_function("() => document.body.innerText.includes('type your operator name')",
-                                      timeout=15_000)
+                                      timeout=UI_WAIT_MS)
                 assert not acks
                 _input(one, "Operator").fill("Ada Lovelace")
                 _input(one, "Note").fill("crew on the way")
                 button.click()
                 for page in pages:
                     page.wait_for_function(
-                        "() => document.body.innerText.includes('acknowledged by Ada Lovelace')", timeout=15_000)
-                    sync_api.expect(page.get_by_role("button", name="Acknowledge")).to_be_disabled(timeout=15_000)
+                        "() => document.body.innerText.includes('acknowledged by Ada Lovelace')", timeout=UI_WAIT_MS)
+                    sync_api.expect(page.get_by_role("button", name="Acknowledge")).to_be_disabled(timeout=UI_WAIT_MS)
                 # A robot's call for people shows in the incident timeline of every browser.
                 put(session, keys.notify("security"), Notification(
                     robot_id="g1_2", channel="security", alert_id="g1_2-1", stamp=time.time(),
@@ -96,7 +98,7 @@ def test_two_browsers_see_one_acknowledgement(start_center, connect, free_port, 
                 for page in pages:
                     page.wait_for_function(
                         "() => document.body.innerText.includes('g1_2 notified security: fire at the paint line')",
-                        timeout=15_000)
+                        timeout=UI_WAIT_MS)
                 one.screenshot(path=str(tmp_path / "alerts.png"))
             finally:
                 browser.close()
@@ -132,19 +134,19 @@ def test_resolving_in_one_browser_shows_in_the_other_and_frees_the_backup(
             for page in pages:  # the alert, and in the fleet table the backup's goal: kind and point
                 page.wait_for_function(
                     f"() => ['stage 2 fire at the transformer', {where!r}]"
-                    ".every(t => document.body.innerText.includes(t))", timeout=30_000)
+                    ".every(t => document.body.innerText.includes(t))", timeout=UI_WAIT_MS)
             one, other = pages
             _input(one, "Operator").fill("Grace Hopper")
             one.get_by_role("button", name="Resolve incident").click()
             for page in pages:
                 page.wait_for_function("() => document.body.innerText.includes('resolved by Grace Hopper')",
-                                       timeout=15_000)
-                sync_api.expect(page.get_by_role("button", name="Resolve incident")).to_be_disabled(timeout=15_000)
-                sync_api.expect(page.get_by_role("button", name="Acknowledge")).to_be_disabled(timeout=15_000)
+                                       timeout=UI_WAIT_MS)
+                sync_api.expect(page.get_by_role("button", name="Resolve incident")).to_be_disabled(timeout=UI_WAIT_MS)
+                sync_api.expect(page.get_by_role("button", name="Acknowledge")).to_be_disabled(timeout=UI_WAIT_MS)
             # Released, the backup patrols again: its goal leaves the map in both browsers.
             wait_until(lambda: backup.holding is None and backup.task is not None, what="the backup released")
             for page in pages:
-                page.wait_for_function(f"() => !document.body.innerText.includes({where!r})", timeout=15_000)
+                page.wait_for_function(f"() => !document.body.innerText.includes({where!r})", timeout=UI_WAIT_MS)
             other.screenshot(path=str(tmp_path / "resolved.png"))
         finally:
             browser.close()
@@ -164,7 +166,8 @@ def _open_pages(browser, url: str, n: int = 2) -> list:
     pages = []
     for _ in range(n):
         page = browser.new_context(viewport={"width": 1000, "height": 800}).new_page()
-        page.goto(url, wait_until="load", timeout=30_000)
+        page.set_default_timeout(UI_WAIT_MS)  # clicks too
+        page.goto(url, wait_until="load", timeout=UI_WAIT_MS)
         pages.append(page)
     return pages
 
