@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 
 from robot_agent.action.legs import Intent
 from robot_agent.decision.hazard_watch import HazardWatch
-from robot_agent.decision.shadow import MIN_VOTES, REAIM_M, ZoneLook, approach, look_into
+from robot_agent.decision.shadow import MIN_VOTES, ZoneLook, follow, look_into
 from shared.facility import Facility
 
 log = logging.getLogger(__name__)
@@ -167,14 +167,7 @@ class Glance:
             self.target, self._since = min(todo, key=lambda t: math.dist(t.position, xy)), now
             log.info("%s: looks at lidar track %s at (%.1f, %.1f)", self.robot_id, self.target.track_id,
                      *self.target.position)
-        where = self.target.position
-        if self._intent is None or self._aim is None or math.dist(where, self._aim) > REAIM_M:
-            self._aim = where
-            self._intent = Intent(goal=approach(xy, where, IDENTIFY_M - 1.0), face=where)
-        elif self._intent.blocked:
-            self._intent = Intent(face=where)
-        else:
-            self._intent.face = where
+        self._intent, self._aim = follow(self._intent, self._aim, xy, self.target.position, IDENTIFY_M - 1.0)
         return self._intent
 
     def _named(self, now: float, watch: HazardWatch) -> dict[str, str]:

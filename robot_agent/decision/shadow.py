@@ -112,14 +112,7 @@ class Shadow:
             self._last, self.look = people[self.track_id], None
         if self.look is not None:
             return self.look.intent(now, xy)
-        person = _ahead(self._last, now)
-        if self._intent is None or self._aim is None or math.dist(person, self._aim) > REAIM_M:
-            self._aim = person
-            self._intent = Intent(goal=approach(xy, person), face=person)
-        elif self._intent.blocked:  # no way nearer (a machine between): watch from here
-            self._intent = Intent(face=person)
-        else:
-            self._intent.face = person  # keep facing them between re-aims
+        self._intent, self._aim = follow(self._intent, self._aim, xy, _ahead(self._last, now), SHADOW_RANGE_M)
         return self._intent
 
     def _pick_up(self, now: float, people: dict[str, Track], known: set[str]) -> None:
@@ -195,6 +188,18 @@ def _ahead(track: Track, now: float) -> tuple[float, float]:
     """Where the track's person should be now, walking on as they were (at most SEARCH_S ahead)."""
     dt = min(max(now - track.t, 0.0), SEARCH_S)
     return track.position[0] + track.velocity[0] * dt, track.position[1] + track.velocity[1] * dt
+
+
+def follow(intent: Intent | None, aim: tuple[float, float] | None, xy: tuple[float, float],
+           target: tuple[float, float], range_m: float) -> tuple[Intent, tuple[float, float]]:
+    """The legs' intent to keep `target` in sight from within `range_m`, and where it is aimed:
+    a new walk once the target has moved REAIM_M from the aim, else the same walk facing it."""
+    if intent is None or aim is None or math.dist(target, aim) > REAIM_M:
+        return Intent(goal=approach(xy, target, range_m), face=target), target
+    if intent.blocked:  # no way nearer (a machine between): watch from here
+        return Intent(face=target), aim
+    intent.face = target  # keep facing it between re-aims
+    return intent, aim
 
 
 def approach(xy: tuple[float, float], person: tuple[float, float],
