@@ -182,10 +182,13 @@ def test_partition_buffers_alerts_and_delivers_each_once(fleet: Fleet) -> None:
     assert sorted(stored) == [f"g1_1-{1001 + i}" for i in range(ALERTS)]
     # The control center saw g1_1 go and come back and gave it a new task, which g1_1 runs;
     # nothing restarted. (Whether it then walks is the navigator's business, not the network's.)
+    def came_back() -> bool:  # the center takes g1_1 back when both its token and a state are in
+        center = fleet.log("center").read_text()
+        return (center.count("robot g1_1 left") > left_before
+                and "robot g1_1 joined" in center.rsplit("robot g1_1 left", 1)[1])
+
+    wait_until(came_back, 60.0, "the center seeing g1_1 leave and come back", fleet.procs)
     wait_until(lambda: fleet.seen.runs_newest_task("g1_1", since=mended), 60.0, "g1_1 on its newest task", fleet.procs)
-    center = fleet.log("center").read_text()
-    assert center.count("robot g1_1 left") > left_before
-    assert center.rsplit("robot g1_1 left", 1)[1].count("robot g1_1 joined") >= 1
     assert all(rc is None for rc in fleet.procs.alive().values())
     back = min(s["t"] for s in fleet.seen.states("g1_1", since=mended))
     # zenoh 1.10.2 may hand a reconnected client samples under another subscription's key for
