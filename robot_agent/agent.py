@@ -441,7 +441,7 @@ class Agent:
         except LidarScanError as exc:
             self.drops.drop(self.keys.sensor(self.config.robot_id, "lidar"), exc)
             return
-        self.glance.observe(now, things, list(self._inbox.fleet(now, self.config.robot_id).values()))
+        self.glance.observe(now, things, self._inbox.fleet(now, self.config.robot_id))
 
     def _inspect_pipes(self, checkpoint_id: str, now: float) -> None:
         """At a checkpoint: the latest thermal frame against the view's baseline."""

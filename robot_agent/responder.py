@@ -11,8 +11,9 @@ a `TraceStep` on `robot/{id}/trace`; a finished response is dropped.
 - One response per hazard: an alert of the same kind near an open response's (a fire's stage
   rising, smoke turning to flame), or a fire alert in the zone an open fire response's
   suppression would flood, adds nothing.
-- One driver: the legs follow the open response of the highest priority (fire, then intruder,
-  then pipe; the earliest first); the others go on reasoning and waiting, and their walks
+- One driver: the legs follow the open response of the highest priority (fire, then intruder
+  or smoke with no flame in sight, then pipe; the earliest first): smoke alone does not take the
+  robot from an intruder it is already following (in trials a false plume on a wall did); the others go on reasoning and waiting, and their walks
   start when their turn comes. The patrol waits while any response is open.
 - One fire responder per zone (`FireZones`): a fire response opens only on the tick after its
   alert, once every alert of the fleet stamped before it is in; if another robot claimed the
@@ -46,7 +47,7 @@ from shared.transport import declare_publisher
 
 log = logging.getLogger(__name__)
 
-PRIORITY = {"fire": 0, "smoke": 0, "intruder": 1, "thermal": 2}
+PRIORITY = {"fire": 0, "intruder": 1, "smoke": 1, "thermal": 2}
 """Which response drives the legs: lower first (hazards without a protocol come last)."""
 SAME_HAZARD_M = {"fire": 10.0, "thermal": 3.0, "intruder": 5.0}
 """An alert this near an open response of its kind is the same hazard."""

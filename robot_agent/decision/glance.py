@@ -17,7 +17,8 @@ restricted zone is looked for inside it, as the shadow looks for a person it los
 (`shadow.look_into`). Either way the robot does not look at that track again, nor at a track that starts
 where a done one was lost (`REMEMBER_S`: a worker walking out from behind a machine). A track
 nearer another robot of the fleet (by `HANDOFF_M`, once it is being looked at) is that
-robot's to look at.
+robot's to look at; between two robots about as near (within `HANDOFF_M`) the one whose id sorts
+first looks, so that two robots walking side by side do not both walk to the same person.
 """
 
 from __future__ import annotations
@@ -60,8 +61,9 @@ GLANCE_MAX_S = 20.0
 APPROACH_M = 10.0
 """Only things this near a restricted zone (metres to its edge) are looked at: the ways in."""
 HANDOFF_M = 1.0
-"""A track being looked at is left to another robot this much nearer to it (the fleet's poses
-arrive at 2 Hz: at the start every robot at the docks takes the first track it sees)."""
+"""A track is left to another robot this much nearer to it, or about as near (within this) with
+an id that sorts first (the fleet's poses arrive at 2 Hz: at the start every robot at the docks
+sees the same first track)."""
 
 
 @dataclass
@@ -100,23 +102,23 @@ class Glance:
     target: LidarTrack | None = None
     _gone: list[LidarTrack] = field(default_factory=list)
     """Done tracks dropped within REMEMBER_S."""
-    _peers: list[tuple[float, float]] = field(default_factory=list)
+    _peers: dict[str, tuple[float, float]] = field(default_factory=dict)
     _since: float = 0.0
     _near_since: float | None = None
     _intent: Intent | None = None
     _aim: tuple[float, float] | None = None
     _ids: itertools.count = field(default_factory=itertools.count)
 
-    def observe(self, now: float, things: list[tuple[float, float]], peers: list[tuple[float, float]]) -> None:
+    def observe(self, now: float, things: list[tuple[float, float]], peers: dict[str, tuple[float, float]]) -> None:
         """Take in one scan's person-sized things (`LidarPeople.find`), less the fleet's robots
-        (`peers`: their positions)."""
+        (`peers`: robot id -> position, this robot's left out)."""
         self._peers = peers
         self._gone = [t for t in self._gone if now - t.last_seen <= REMEMBER_S]
         self._gone += [t for t in self.tracks if now - t.last_seen > LOST_S and t.done]
         self.tracks = [t for t in self.tracks if now - t.last_seen <= LOST_S]
         free = list(self.tracks)
         for xy in things:
-            if any(math.dist(xy, p) <= PEER_M for p in peers):
+            if any(math.dist(xy, p) <= PEER_M for p in peers.values()):
                 continue
             near = [t for t in free if _reaches(t, xy, now)]
             if near:
@@ -148,11 +150,10 @@ class Glance:
             log.info("%s: nobody found in %s", self.robot_id, self.look.zone.id)
             self._release()
         if self.target is not None:
-            mine = math.dist(self.target.position, xy)
+            peer = self._peer_to_look(self.target.position, xy)
             why = (named.get(self.target.track_id) or self._no_person(now, watch, xy)
                    or ("given up" if now - self._since > GLANCE_MAX_S else None)
-                   or ("left to a nearer robot" if any(math.dist(self.target.position, p) < mine - HANDOFF_M
-                                                       for p in self._peers) else None))
+                   or (f"left to {peer}" if peer is not None else None))
             if why is not None:
                 log.info("%s: lidar track %s at (%.1f, %.1f): %s", self.robot_id, self.target.track_id,
                          *self.target.position, why)
@@ -160,8 +161,7 @@ class Glance:
                 self._release()
         if self.target is None:
             todo = [t for t in self.tracks if not t.done and math.dist(t.position, xy) <= GLANCE_M
-                    and self._near_a_way_in(t.position)
-                    and all(math.dist(t.position, p) >= math.dist(t.position, xy) for p in self._peers)]
+                    and self._near_a_way_in(t.position) and self._peer_to_look(t.position, xy) is None]
             if not todo:
                 return None
             self.target, self._since = min(todo, key=lambda t: math.dist(t.position, xy)), now
@@ -196,6 +196,16 @@ class Glance:
             return None
         self._near_since = now if self._near_since is None else self._near_since
         return "no person" if now - self._near_since >= CHECK_S else None
+
+    def _peer_to_look(self, where: tuple[float, float], xy: tuple[float, float]) -> str | None:
+        """The robot of the fleet whose turn it is to look at `where` rather than this one's, if any:
+        one `HANDOFF_M` nearer, or one about as near whose id sorts first."""
+        mine = math.dist(where, xy)
+        for peer, p in sorted(self._peers.items()):
+            theirs = math.dist(where, p)
+            if theirs < mine - HANDOFF_M or (theirs <= mine + HANDOFF_M and peer < self.robot_id):
+                return peer
+        return None
 
     def _near_a_way_in(self, where: tuple[float, float]) -> bool:
         return any(z.access is not None and z.distance(*where) <= APPROACH_M for z in self.facility.zones)

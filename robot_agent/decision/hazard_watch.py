@@ -118,7 +118,9 @@ class HazardWatch:
                 best[who] = max(best.get(who, 0.0), float(a["similarity"]))
         for t in tracks:
             votes = self._votes.get(t.track_id)
-            if t.kind != "person" or votes is None or sum(votes.values()) < MIN_ID_VOTES:
+            # Where the person was seen, not where the filter coasts them: a track that went
+            # unseen walks on through walls (in trials, out of the lab into the chemical storage).
+            if t.kind != "person" or t.last_seen != now or votes is None or sum(votes.values()) < MIN_ID_VOTES:
                 continue
             (person_id, role, authorized), _ = votes.most_common(1)[0]
             decision = check_access(self.facility, t.position, self.hour(now), Match(person_id, 0.0, role, authorized))

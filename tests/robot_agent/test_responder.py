@@ -191,6 +191,22 @@ def test_the_fire_response_drives_the_legs_before_a_pipe_response(session: zenoh
     responder.close()
 
 
+def test_smoke_waits_behind_an_intruder_response_and_a_fire_does_not(session: zenoh.Session, tmp_path: Path) -> None:
+    plant = FakePlant(FACILITY, (30.0, 35.0, 0.0), now=300.0, hour=23.0)
+    responder = _responder(session, plant, tmp_path, Scripted([Wait("think", 300.0)] * 6))
+    responder.open_for(_hazard("intruder", (36.0, 36.0), "person-1", z=0.9), "g1_0-1", 300.0)
+    intruder = responder.driver()
+    responder.open_for(_hazard("smoke", (50.0, 20.0), "smoke-0", z=2.0), "g1_0-2", 300.0)
+    plant.advance(0.05)
+    responder.step(plant.percepts.now)
+    assert len(responder.open) == 2 and responder.driver() is intruder  # the earlier of equal rank leads
+    responder.open_for(_hazard("fire", (12.0, 20.0), "fire-0"), "g1_0-3", plant.percepts.now)
+    plant.advance(0.05)
+    responder.step(plant.percepts.now)
+    assert responder.driver() is next(o.mobility for o in responder.open if o.response.incident.hazard == "fire")
+    responder.close()
+
+
 def _claimed_floor(zones: FireZones, outcome: str | None) -> None:
     zones.hear(Alert(alert_id="g1_1-1", robot_id="g1_1", stamp=99.0, hazard="fire", position=(27.0, 12.5, 0.5)))
     if outcome is not None:

@@ -69,6 +69,17 @@ def test_unknown_person_in_a_restricted_zone_is_an_intruder_and_a_known_one_is_n
     assert run(open_floor, [[person(10.0, 10.0, UNKNOWN)]] * 6, t0=noon) == []
 
 
+def test_a_person_last_seen_outside_a_zone_is_not_alerted_where_the_track_coasts_into_it(facility) -> None:
+    noon = 12 * 3600.0
+    walking = [[person(36.0, 27.0 + 0.4 * i, UNKNOWN)] for i in range(12)]  # 2 m/s north to (36, 31.4)
+    watch = HazardWatch(facility, "g1_0")
+    assert run(watch, walking + [[]] * 5, t0=noon) == []
+    (coasted,) = watch.tracker.tracks(include_tentative=True)
+    assert facility.zone_at(*coasted.position).id == "quality_lab"  # the filter walked them into the lab
+    on_in = walking + [[person(36.0, 31.8 + 0.4 * i, UNKNOWN)] for i in range(4)]
+    assert [a.hazard for a in run(HazardWatch(facility, "g1_0"), on_in, t0=noon)] == ["intruder"]  # seen there
+
+
 def test_utc_offset_moves_the_access_hours(facility) -> None:
     watch = HazardWatch(facility, "g1_0", utc_offset_h=-6.0)
     assert watch.hour(12 * 3600.0) == pytest.approx(6.0)
