@@ -469,9 +469,18 @@ def _query_storm(session: zenoh.Session) -> Counter:
     return answered
 
 
+ASK_ATTEMPTS = 3
+"""Sends of one query before it counts as unanswered: the BMS client retries too (a queryable
+answers a repeat as the first), and a reply can be lost while the storm's backlog drains."""
+
+
 def _asker(session: zenoh.Session, key: str, name: str, answered: Counter) -> Callable[[bytes], None]:
     def ask(payload: bytes) -> None:
-        replies = [r.ok.payload.to_bytes() for r in session.get(key, payload=payload, timeout=10.0) if r.ok]
+        for attempt in range(ASK_ATTEMPTS):
+            replies = [r.ok.payload.to_bytes() for r in session.get(key, payload=payload, timeout=10.0) if r.ok]
+            if replies:
+                answered[f"{name} retried"] += attempt > 0
+                break
         assert len(replies) == 1, (name, payload[:200], replies)
         if name == "bms":
             reply = decode(replies[0], BmsReply)
@@ -511,7 +520,7 @@ def test_fleet_survives_a_storm_of_hostile_messages(tmp_path: Path) -> None:
         assert sum(thrown.values()) >= 200
         answered = _query_storm(session)
         print(f"hostile queries answered and refused: {dict(answered)}")
-        assert answered == {"bms": QUERIES, "ack": QUERIES, "resolve": QUERIES}
+        assert {k: answered[k] for k in ("bms", "ack", "resolve")} == {"bms": QUERIES, "ack": QUERIES, "resolve": QUERIES}
 
         # Nobody died.
         assert proc.poll() is None, out.text()[-5000:]
