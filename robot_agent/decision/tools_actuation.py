@@ -41,21 +41,20 @@ def actuation_locomotion(ctx: ToolContext, action: Literal["go_to", "face", "hol
 
     Args:
         action: go_to (x, y, optionally face_x, face_y), face (x, y), hold, or status.
-        x: facility x of the goal or of the point to face, metres.
-        y: facility y of the goal or of the point to face, metres.
+        x: facility x of the goal (inside the facility) or of the point to face (anywhere: a bearing), metres.
+        y: facility y of the goal (inside the facility) or of the point to face (anywhere: a bearing), metres.
         face_x: for go_to: facility x of the point to face on arrival.
         face_y: for go_to: facility y of the point to face on arrival.
 
     Returns:
         for go_to: goal, route_m, eta_s; for face and hold: done; for status: robot [x, y, yaw], goal, remaining_m, arrived, blocked (no route to the goal now).
     """
-    if action in ("go_to", "face"):
-        if x is None or y is None:
-            raise ToolError(f"{action} needs x and y")
-        xmin, ymin, xmax, ymax = ctx.facility.bounds
-        if not (xmin <= x <= xmax and ymin <= y <= ymax):
-            raise ToolError(f"({x:.1f}, {y:.1f}) lies outside the facility")
+    if action in ("go_to", "face") and (x is None or y is None):
+        raise ToolError(f"{action} needs x and y")
     if action == "go_to":
+        xmin, ymin, xmax, ymax = ctx.facility.bounds
+        if not (xmin <= x <= xmax and ymin <= y <= ymax):  # a point to face may lie beyond a wall: it is a bearing
+            raise ToolError(f"({x:.1f}, {y:.1f}) lies outside the facility")
         if (face_x is None) != (face_y is None):
             raise ToolError("give both face_x and face_y, or neither")
         face = None if face_x is None or face_y is None else (face_x, face_y)

@@ -310,6 +310,10 @@ def test_locomotion_walks_routes_of_the_real_floor_plan(facility) -> None:
     status = call(plant, "actuation_locomotion", action="status")
     assert status["arrived"] and status["robot"][:2] == [20.0, 10.5]
     assert plant.percepts.pose[2] == pytest.approx(-math.pi / 2)  # faces the point asked
+    assert call(plant, "actuation_locomotion", action="face", x=20.0, y=60.0)["done"]  # beyond the north wall
+    for _ in range(6):
+        plant.advance(1.0)
+    assert plant.percepts.pose[2] == pytest.approx(math.pi / 2)
 
 
 def test_alerts_reach_the_right_people(facility) -> None:
