@@ -46,8 +46,10 @@ class ProbeLog:
         return [r for r in self.rows() if r["type"] == "PatrolTask" and r["robot_id"] == robot and r["t"] >= since]
 
     def patrolling(self, robot: str, since: float = 0.0) -> bool:
-        """The robot reports a task from the control center and has moved under it since `since`."""
-        states = [s for s in self.states(robot, since) if s["task_id"] and s["mode"] == "patrol"]
+        """The robot reports a task from the control center and has moved under it since `since`,
+        on patrol or dispatched from it (its own response, or keeping an unknown person in sight:
+        in real time a worker the camera misnames at the docks can hold it from the first seconds)."""
+        states = [s for s in self.states(robot, since) if s["task_id"] and s["mode"] in ("patrol", "dispatched")]
         return len(states) > 1 and abs(states[-1]["x"] - states[0]["x"]) + abs(states[-1]["y"] - states[0]["y"]) > 0.5
 
     def runs_newest_task(self, robot: str, since: float) -> bool:
