@@ -12,9 +12,10 @@ a `TraceStep` on `robot/{id}/trace`; a finished response is dropped.
   rising, smoke turning to flame), or a fire alert in the zone an open fire response's
   suppression would flood, adds nothing.
 - One driver: the legs follow the open response of the highest priority (fire, then intruder
-  or smoke with no flame in sight, then pipe; the earliest first): smoke alone does not take the
-  robot from an intruder it is already following (in trials a false plume on a wall did); the others go on reasoning and waiting, and their walks
-  start when their turn comes. The patrol waits while any response is open.
+  or smoke with no flame in sight, then pipe; the earliest first: smoke alone does not take the
+  robot from an intruder it is already following, as a false plume on a wall did in trials); the
+  others go on reasoning and waiting, and their walks start when their turn comes. The patrol
+  waits while any response is open.
 - One fire responder per zone (`FireZones`): a fire response opens only on the tick after its
   alert, once every alert of the fleet stamped before it is in; if another robot claimed the
   zone first, it waits for that robot's response and is dropped if that one resolves the fire.

@@ -458,15 +458,17 @@ JSON_HOSTILE = st.one_of(
 )
 
 
-def _query_storm(session: zenoh.Session) -> Counter:
+def _query_storm(session: zenoh.Session) -> tuple[Counter, Counter]:
     """QUERIES hostile queries at each queryable: each must be answered, and refused (BMS
-    actions need a signature; no alert or incident the payloads name exists)."""
+    actions need a signature; no alert or incident the payloads name exists). Returns the
+    answered queries and those that needed more than one send, per queryable."""
     answered: Counter = Counter()
+    retried: Counter = Counter()
     for key, name in [(KEYS.bms_request, "bms"), (ack_key(KEYS), "ack"), (resolve_key(KEYS), "resolve")]:
         payloads = hostile(key, BmsRequest, "g1_0").map(lambda p: _payload(p[1])) if name == "bms" else JSON_HOSTILE
         settings(max_examples=QUERIES, deadline=None, database=None, phases=[Phase.generate],
-                 suppress_health_check=list(HealthCheck))(given(payloads)(_asker(session, key, name, answered)))()
-    return answered
+                 suppress_health_check=list(HealthCheck))(given(payloads)(_asker(session, key, name, answered, retried)))()
+    return answered, retried
 
 
 ASK_ATTEMPTS = 3
@@ -474,12 +476,13 @@ ASK_ATTEMPTS = 3
 answers a repeat as the first), and a reply can be lost while the storm's backlog drains."""
 
 
-def _asker(session: zenoh.Session, key: str, name: str, answered: Counter) -> Callable[[bytes], None]:
+def _asker(session: zenoh.Session, key: str, name: str, answered: Counter,
+           retried: Counter) -> Callable[[bytes], None]:
     def ask(payload: bytes) -> None:
         for attempt in range(ASK_ATTEMPTS):
             replies = [r.ok.payload.to_bytes() for r in session.get(key, payload=payload, timeout=10.0) if r.ok]
             if replies:
-                answered[f"{name} retried"] += attempt > 0
+                retried[name] += attempt > 0
                 break
         assert len(replies) == 1, (name, payload[:200], replies)
         if name == "bms":
@@ -518,9 +521,9 @@ def test_fleet_survives_a_storm_of_hostile_messages(tmp_path: Path) -> None:
         _storm(session, time.monotonic() + STORM_S, thrown, rejected)
         print(f"thrown per category: {dict(thrown)}; keys zenoh refused: {dict(rejected)}")
         assert sum(thrown.values()) >= 200
-        answered = _query_storm(session)
-        print(f"hostile queries answered and refused: {dict(answered)}")
-        assert {k: answered[k] for k in ("bms", "ack", "resolve")} == {"bms": QUERIES, "ack": QUERIES, "resolve": QUERIES}
+        answered, retried = _query_storm(session)
+        print(f"hostile queries answered and refused: {dict(answered)}; sent more than once: {dict(retried)}")
+        assert answered == {"bms": QUERIES, "ack": QUERIES, "resolve": QUERIES}
 
         # Nobody died.
         assert proc.poll() is None, out.text()[-5000:]

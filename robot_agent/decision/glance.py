@@ -16,9 +16,9 @@ given up on. A track lost before it was named (round a wall, through a door) wit
 restricted zone is looked for inside it, as the shadow looks for a person it lost
 (`shadow.look_into`). Either way the robot does not look at that track again, nor at a track that starts
 where a done one was lost (`REMEMBER_S`: a worker walking out from behind a machine). A track
-nearer another robot of the fleet (by `HANDOFF_M`, once it is being looked at) is that
-robot's to look at; between two robots about as near (within `HANDOFF_M`) the one whose id sorts
-first looks, so that two robots walking side by side do not both walk to the same person.
+another robot of the fleet stands `HANDOFF_M` nearer to is that robot's to look at, and of two
+robots about as near (within `HANDOFF_M`) the one whose id sorts first looks, so that two robots
+walking side by side do not both walk to the same person.
 """
 
 from __future__ import annotations

@@ -45,7 +45,7 @@ class ProbeLog:
     def tasks(self, robot: str, since: float = 0.0) -> list[dict[str, Any]]:
         return [r for r in self.rows() if r["type"] == "PatrolTask" and r["robot_id"] == robot and r["t"] >= since]
 
-    def patrolling(self, robot: str, since: float = 0.0) -> bool:
+    def on_task(self, robot: str, since: float = 0.0) -> bool:
         """The robot reports a task from the control center and has moved under it since `since`,
         on patrol or dispatched from it (its own response, or keeping an unknown person in sight:
         in real time a worker the camera misnames at the docks can hold it from the first seconds)."""

@@ -136,9 +136,9 @@ def run_load(root: Path, robots: int, seconds: float, rate: float, senders: int 
         # Then, for at most patrol_wait s, until every robot walks its patrol (a starved
         # agent may never; the storm goes on regardless and the figures say so).
         with contextlib.suppress(AssertionError):
-            wait_until(lambda: all(site.seen.patrolling(r) for r in ids), patrol_wait, "every robot patrolling",
+            wait_until(lambda: all(site.seen.on_task(r) for r in ids), patrol_wait, "every robot patrolling",
                        site.procs)
-        patrolling_at_start = sum(site.seen.patrolling(r) for r in ids)
+        patrolling_at_start = sum(site.seen.on_task(r) for r in ids)
         meter_session = client(site.dir, "control_center", site.connect)
         for kind in _Meter.KINDS:
             meter_session.declare_subscriber(f"{Keys().prefix}/robot/*/{kind}", meter)
@@ -181,7 +181,7 @@ def run_load(root: Path, robots: int, seconds: float, rate: float, senders: int 
         cpu = {name: round((cpu_seconds(p.pid) - cpu_start[name]) / window, 3) if window > 0 else None
                for name, p in site.procs.running.items() if name in cpu_start}
         states = {r: len(site.seen.states(r, storm_start)) - len(site.seen.states(r, storm_end)) for r in ids}
-        patrolling = sum(site.seen.patrolling(r, storm_start) for r in ids)
+        patrolling = sum(site.seen.on_task(r, storm_start) for r in ids)
         left = _left(site) - left_before
         with sqlite3.connect(site.db) as db:
             rows = [r[0] for r in db.execute("SELECT alert_id FROM alerts")]

@@ -70,7 +70,7 @@ def test_an_agent_killed_with_unreceipted_alerts_rejoins_and_each_alert_arrives_
     site.start_center()
     site.start_probe()
     site.start_agent("g1_0")
-    wait_until(lambda: site.seen.patrolling("g1_0"), STARTUP, "g1_0 patrolling", site.procs)
+    wait_until(lambda: site.seen.on_task("g1_0"), STARTUP, "g1_0 patrolling", site.procs)
     # The control center goes down for maintenance, so nothing receipts the robot's alerts.
     assert site.kill("center", signal.SIGTERM) == 0
     center_down = time.monotonic()
@@ -80,7 +80,7 @@ def test_an_agent_killed_with_unreceipted_alerts_rejoins_and_each_alert_arrives_
     held = outbox(site, "g1_0")
     before = RAISED.findall(site.procs.log("g1_0").read_text())
     assert held and set(held) <= set(before)
-    assert site.seen.patrolling("g1_0", since=center_down)  # it walked on under its task, alerts unreceipted
+    assert site.seen.on_task("g1_0", since=center_down)  # it walked on under its task, alerts unreceipted
 
     site.start_center("center-again")
     site.start_agent("g1_0", name="g1_0-again")
@@ -136,7 +136,7 @@ def _kill_and_restart(site: LocalSite, victim: str) -> None:
     site.start_probe()
     for robot in site.robots:
         site.start_agent(robot, "--no-perception")
-    wait_until(lambda: all(site.seen.patrolling(r) for r in site.robots), STARTUP, "both robots patrolling",
+    wait_until(lambda: all(site.seen.on_task(r) for r in site.robots), STARTUP, "both robots patrolling",
                site.procs)
     # A robot's real AlertSender raises an alert every 0.5 s across the crash (its own state
     # directory and ids g1_1-1001 ..., never the agent's).
@@ -173,7 +173,7 @@ def _crash(site: LocalSite, source: subprocess.Popen, status_file: Path, victim:
     for robot in site.robots:
         wait_until(lambda r=robot: site.seen.runs_newest_task(r, since=restarted), 120.0, f"{robot} on its newest task",
                    site.procs)
-        wait_until(lambda r=robot: site.seen.patrolling(r, since=restarted), 120.0, f"{robot} patrolling again",
+        wait_until(lambda r=robot: site.seen.on_task(r, since=restarted), 120.0, f"{robot} patrolling again",
                    site.procs)
 
     # No process restarted but the victim: everyone else carried on, or reconnected, on their own.

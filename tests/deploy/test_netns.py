@@ -92,7 +92,7 @@ def fleet(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Fleet]:
             f.run(robot, robot, "-m", "robot_agent", "--id", robot, "--no-perception",
                                      "--state-dir", str(root / robot), "--bms-keys", str(own), *connect,
                                      *identity_flags(site, robot))
-        wait_until(lambda: all(f.seen.patrolling(r) for r in ROBOTS), STARTUP, "both robots patrolling", f.procs)
+        wait_until(lambda: all(f.seen.on_task(r) for r in ROBOTS), STARTUP, "both robots patrolling", f.procs)
         f.up_after = time.monotonic() - started
         yield f
 
@@ -173,7 +173,7 @@ def test_partition_buffers_alerts_and_delivers_each_once(fleet: Fleet) -> None:
     # While cut off, g1_1 kept its alerts (the outbox grew) and g1_0 went on patrolling.
     during = [s for s in status() if cut <= s["t"] <= mended]
     assert max(s["pending"] for s in during) >= 4
-    assert fleet.seen.patrolling("g1_0", since=cut)
+    assert fleet.seen.on_task("g1_0", since=cut)
     assert not fleet.seen.states("g1_1", since=cut + 1.0) or min(s["t"] for s in fleet.seen.states("g1_1", since=cut + 1.0)) > mended
     # Every alert arrived, each exactly once in the control center's database.
     with sqlite3.connect(fleet.procs.logs.parent / "center.db") as db:
