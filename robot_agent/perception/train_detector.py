@@ -2,14 +2,16 @@
 
     python -m robot_agent.perception.train_detector --data DIR [DIR ...] [--val DIR] --out PATH.onnx \
         --epochs E --seed S [--init OLD.onnx --hard-negatives K] [--smoke-weight M] \
-        [--small-smoke K --small-smoke-px P]
+        [--small-smoke K --small-smoke-px P] [--jpeg-quality Q]
 
 With --init the net starts from an exported model (its batch norms are folded into the convs,
 so the net is built without them and fine-tuned as it is); --hard-negatives K weights by 1 + K
 the BCE of every pixel that model got wrong (its false positives, e.g. smoke read on the dark
 ceiling, and its misses). --small-smoke K weights by 1 + K the smoke BCE on the pixels of
 every smoke instance of at most P visible pixels: the small light wisps that a loss summed
-over all pixels leaves to the big plumes.
+over all pixels leaves to the big plumes. --jpeg-quality Q trains (and reports) on the frames
+round-tripped through JPEG at quality Q, as the robot's camera sends them (`fleet.sensors`: 80),
+instead of on the raw renders: faint smoke is what compression blurs first.
 
 Writes PATH.onnx (what `fire_smoke.FireSmokeDetector` loads), PATH.json (the command, seed,
 data set command and validation metrics) and PATH.png (the training curve). The run is
@@ -28,6 +30,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 import numpy.typing as npt
 import torch
@@ -189,6 +192,17 @@ def _batch(rgb: npt.NDArray[np.uint8], cls: npt.NDArray[np.uint8], density: npt.
             None if w is None else torch.from_numpy(np.ascontiguousarray(w)))
 
 
+def jpeg_roundtrip(rgb: npt.NDArray[np.uint8], quality: int) -> npt.NDArray[np.uint8]:
+    """(N, H, W, 3) RGB frames as they come out of a JPEG encode and decode at `quality`."""
+    out = np.empty_like(rgb)
+    for n, frame in enumerate(rgb):
+        ok, jpeg = cv2.imencode(".jpg", cv2.cvtColor(frame, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
+        if not ok:
+            raise ValueError(f"frame {n} does not encode as JPEG")
+        out[n] = cv2.cvtColor(cv2.imdecode(jpeg, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+    return out
+
+
 def hard_pixels(model: Path, rgb: npt.NDArray[np.uint8], cls: npt.NDArray[np.uint8]) -> npt.NDArray[np.uint8]:
     """(N, 3, H, W) 1 where `model` (an exported detector) is wrong at its default thresholds:
     a class pixel it misses or a background pixel it calls that class."""
@@ -296,6 +310,13 @@ def _fraction(text: str) -> float:
     return value
 
 
+def _quality(text: str) -> int:
+    value = int(text)
+    if not 1 <= value <= 100:
+        raise argparse.ArgumentTypeError(f"must lie in 1..100, got {value}")
+    return value
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m robot_agent.perception.train_detector", description=__doc__.split("\n")[0])
     p.add_argument("--data", type=Path, nargs="+", required=True,
@@ -318,6 +339,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="weight 1 + K on the smoke BCE of the pixels of small smoke instances (--small-smoke-px)")
     p.add_argument("--small-smoke-px", type=_positive_int, default=300, metavar="P",
                    help="a smoke instance of at most P visible pixels is small (for --small-smoke)")
+    p.add_argument("--jpeg-quality", type=_quality, default=None, metavar="Q",
+                   help="train on the frames round-tripped through JPEG at quality Q (the camera's wire format)")
     args = p.parse_args(argv)
     if args.out.suffix != ".onnx":
         p.error(f"--out must end in .onnx, got {args.out}")
@@ -341,6 +364,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     cls = np.concatenate([x[2] for x in loaded]) if len(loaded) > 1 else loaded[0][2]
     density = np.concatenate([x[3] for x in loaded]) if len(loaded) > 1 else loaded[0][3]
     del loaded
+    if args.jpeg_quality is not None:
+        rgb = jpeg_roundtrip(rgb, args.jpeg_quality)
+        if val is not None:
+            val = (val[0], jpeg_roundtrip(val[1], args.jpeg_quality), *val[2:])
     hard = hard_pixels(args.init, rgb, cls) if args.hard_negatives else None
     small = small_smoke_pixels(cls, labels, args.small_smoke_px) if args.small_smoke else None
 
@@ -400,7 +427,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "width": net.head.in_channels, "threads": args.threads, "parameters": sum(t.numel() for t in net.parameters()),
         "init": str(args.init) if args.init else None, "hard_negatives": args.hard_negatives,
         "smoke_weight": args.smoke_weight, "small_smoke": args.small_smoke,
-        "small_smoke_px": args.small_smoke_px, "pos_weight": [round(float(v), 4) for v in pos_weight],
+        "small_smoke_px": args.small_smoke_px, "jpeg_quality": args.jpeg_quality, "pos_weight": [round(float(v), 4) for v in pos_weight],
         "data": [str(d) for d in args.data],
         "data_command": [Dataset(d, "detection").manifest.get("command") for d in args.data],
         "data_samples": len(rgb),

@@ -176,3 +176,23 @@ def test_training_with_small_smoke_weights(rendered: Dataset, tmp_path: Path) ->
     assert sidecar["small_smoke"] == 2 and sidecar["small_smoke_px"] == 400
     with pytest.raises(SystemExit):
         train_detector.main(["--data", str(rendered.root), "--out", str(out), "--small-smoke", "-1"])
+
+
+def test_training_on_jpeg_frames_as_the_camera_sends_them(rendered: Dataset, tmp_path: Path) -> None:
+    import json
+
+    from robot_agent.perception import train_detector
+
+    rgb = rendered.arrays["rgb"][:2]
+    sent = train_detector.jpeg_roundtrip(rgb, 80)
+    assert sent.shape == rgb.shape and sent.dtype == np.uint8
+    error = np.abs(sent.astype(int) - rgb.astype(int))
+    assert 0 < error.mean() < 8 and error.max() > 0  # compressed, not another picture
+    np.testing.assert_array_equal(train_detector.jpeg_roundtrip(rgb, 80), sent)
+    out = tmp_path / "jpeg.onnx"
+    assert train_detector.main(["--data", str(rendered.root), "--out", str(out), "--epochs", "1", "--seed", "0",
+                                "--width", "4", "--holdout", "0.2", "--jpeg-quality", "80"]) == 0
+    assert json.loads(out.with_suffix(".json").read_text())["jpeg_quality"] == 80
+    for bad in ("0", "101"):
+        with pytest.raises(SystemExit):
+            train_detector.main(["--data", str(rendered.root), "--out", str(out), "--jpeg-quality", bad])
