@@ -46,8 +46,9 @@ class DetectorConfig:
         this many pixels tall (0 = keep all): the dark ceiling / black background above the
         walls reads as thin smoke strips along the top edge.
 
-    Defaults were picked for the committed width-24 net on seeds 900-909 (400 frames) with
-    `fleet.scoring`; see weights/README.md. (The width-16 net needed `top_strip_px` 8 for smoke;
+    Defaults were picked for the width-24 net on seeds 900-909 (400 frames) with `fleet.scoring`
+    and kept for its 23 Dec fine-tune (on seeds 900-929 within 0.002 smoke F1 of the best of
+    `bench.tune_postprocess`'s settings); see weights/README.md. (The width-16 net needed `top_strip_px` 8 for smoke;
     the wider one does not draw those strips, and dropping them lost real plumes at the top.)
     """
 
