@@ -36,17 +36,25 @@ JPEG_QUALITY = 80
 """As the simulator's head camera encodes."""
 
 
+def encode_rgb_jpeg(rgb: np.ndarray, quality: int = JPEG_QUALITY) -> bytes:
+    """An (H, W, 3) uint8 RGB image as the camera's JPEG; DatasetError if it does not encode."""
+    ok, jpeg = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
+    if not ok:
+        raise DatasetError("a sample's colour image does not encode")
+    return jpeg.tobytes()
+
+
 def rgbd_frame(label: dict[str, Any], rgb: np.ndarray, depth: np.ndarray) -> RgbdFrame:
     """The wire message a robot would have received for this sample."""
-    ok_rgb, jpeg = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+    jpeg = encode_rgb_jpeg(rgb)
     ok_depth, png = cv2.imencode(".png", depth)
-    if not (ok_rgb and ok_depth):
-        raise DatasetError("a sample's images do not encode")
+    if not ok_depth:
+        raise DatasetError("a sample's depth image does not encode")
     k = label["intrinsics"]
     return RgbdFrame(robot_id=str(label.get("robot_id", "g1_0")), stamp=float(label.get("t", 0.0)),
                      intrinsics=CameraIntrinsics(**{f: k[f] for f in ("fx", "fy", "cx", "cy", "width", "height")}),
                      camera_position=tuple(label["camera_position"]), camera_rotation=tuple(label["camera_rotation"]),
-                     rgb_jpeg=jpeg.tobytes(), depth_png=png.tobytes())
+                     rgb_jpeg=jpeg, depth_png=png.tobytes())
 
 
 def score_detection(data: Path, enrol: Path, out: Path, detector_weights: Path, reid_weights: Path,

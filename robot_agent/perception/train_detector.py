@@ -10,7 +10,7 @@ the BCE of every pixel that model got wrong (its false positives, e.g. smoke rea
 ceiling, and its misses). --small-smoke K weights by 1 + K the smoke BCE on the pixels of
 every smoke instance of at most P visible pixels: the small light wisps that a loss summed
 over all pixels leaves to the big plumes. --jpeg-quality Q trains (and reports) on the frames
-round-tripped through JPEG at quality Q, as the robot's camera sends them (`fleet.sensors`: 80),
+round-tripped through JPEG at quality Q, as the robot's camera sends them (`score.JPEG_QUALITY`),
 instead of on the raw renders: faint smoke is what compression blurs first.
 
 Writes PATH.onnx (what `fire_smoke.FireSmokeDetector` loads), PATH.json (the command, seed,
@@ -39,6 +39,7 @@ from torch import nn
 from tqdm import tqdm
 
 from robot_agent.perception.fire_smoke import CLASSES, DENSITY_LEVELS, FireSmokeDetector
+from robot_agent.perception.score import JPEG_QUALITY, encode_rgb_jpeg
 from shared.datasets import Dataset, DatasetError, box_iou, unpack_masks
 
 H, W = 120, 160
@@ -196,9 +197,7 @@ def jpeg_roundtrip(rgb: npt.NDArray[np.uint8], quality: int) -> npt.NDArray[np.u
     """(N, H, W, 3) RGB frames as they come out of a JPEG encode and decode at `quality`."""
     out = np.empty_like(rgb)
     for n, frame in enumerate(rgb):
-        ok, jpeg = cv2.imencode(".jpg", cv2.cvtColor(frame, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
-        if not ok:
-            raise ValueError(f"frame {n} does not encode as JPEG")
+        jpeg = np.frombuffer(encode_rgb_jpeg(frame, quality), np.uint8)
         out[n] = cv2.cvtColor(cv2.imdecode(jpeg, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
     return out
 
@@ -340,7 +339,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--small-smoke-px", type=_positive_int, default=300, metavar="P",
                    help="a smoke instance of at most P visible pixels is small (for --small-smoke)")
     p.add_argument("--jpeg-quality", type=_quality, default=None, metavar="Q",
-                   help="train on the frames round-tripped through JPEG at quality Q (the camera's wire format)")
+                   help=f"train on the frames round-tripped through JPEG at quality Q (the camera's: {JPEG_QUALITY})")
     args = p.parse_args(argv)
     if args.out.suffix != ".onnx":
         p.error(f"--out must end in .onnx, got {args.out}")
