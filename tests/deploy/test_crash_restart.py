@@ -24,6 +24,7 @@ from typing import Any
 
 import pytest
 
+from simulate_fleet import enrol_roster
 from tests.deploy.fleet import wait_until
 from tests.deploy.local_site import LocalSite
 from tests.support.procs import stop
@@ -39,6 +40,11 @@ def stored_alerts(db: Path, robot: str) -> list[str]:
     """The alert ids of `robot` in the control center's database, one per row."""
     with sqlite3.connect(db) as conn:
         return [row[0] for row in conn.execute("SELECT alert_id FROM alerts WHERE robot_id = ?", (robot,))]
+
+
+def working_hours() -> float:
+    """The plant's --utc-offset (hours, within ±12) that makes its local time now about 10:00."""
+    return round((10.0 - time.gmtime().tm_hour + 12.0) % 24.0 - 12.0, 1)
 
 
 def outbox(site: LocalSite, robot: str) -> list[str]:
@@ -63,27 +69,31 @@ def local_site(tmp_path: Path) -> Iterator[Callable[..., LocalSite]]:
 def test_an_agent_killed_with_unreceipted_alerts_rejoins_and_each_alert_arrives_once(
         local_site: Callable[..., LocalSite]) -> None:
     site = local_site("g1_0")
-    # The fire scenario of seed 1: g1_0's camera sees smoke some 30 s into its patrol and
-    # the agent raises alerts (its detector and its fire response).
+    # The fire scenario of seed 10: compressor_01 burns 10 m from g1_0's dock, in view of its
+    # first steps, and the agent raises alerts (its detector and its fire response) within
+    # seconds. It knows the plant's two workers and the plant's clock says working hours: else
+    # it would shadow the workers as strangers wherever they walk, and meet the fire by chance.
     site.start_router()
-    site.start_plant("--scenario", "fire", "--seed", "1", "--no-thermal")
+    site.start_plant("--scenario", "fire", "--seed", "10")
     site.start_center()
     site.start_probe()
-    site.start_agent("g1_0")
+    knows_the_workers = ["--personnel-db", str(enrol_roster(site.root, seed=0)), "--utc-offset", str(working_hours())]
+    site.start_agent("g1_0", *knows_the_workers)
     wait_until(lambda: site.seen.on_task("g1_0"), STARTUP, "g1_0 patrolling", site.procs)
     # The control center goes down for maintenance, so nothing receipts the robot's alerts.
     assert site.kill("center", signal.SIGTERM) == 0
     center_down = time.monotonic()
-    wait_until(lambda: len(outbox(site, "g1_0")) >= 2, 180.0, "g1_0 holding unreceipted alerts", site.procs)
+    # It walks on under its task (patrol, or its own fire response), its alerts unreceipted.
+    wait_until(lambda: len(outbox(site, "g1_0")) >= 2 and site.seen.on_task("g1_0", since=center_down), 180.0,
+               "g1_0 walking on, holding unreceipted alerts", site.procs)
     killed = time.monotonic()
     assert site.kill("g1_0") == -signal.SIGKILL
     held = outbox(site, "g1_0")
     before = RAISED.findall(site.procs.log("g1_0").read_text())
     assert held and set(held) <= set(before)
-    assert site.seen.on_task("g1_0", since=center_down)  # it walked on under its task, alerts unreceipted
 
     site.start_center("center-again")
-    site.start_agent("g1_0", name="g1_0-again")
+    site.start_agent("g1_0", *knows_the_workers, name="g1_0-again")
     wait_until(lambda: not outbox(site, "g1_0"), 120.0, "the outbox drained", site.procs)
     wait_until(lambda: site.seen.runs_newest_task("g1_0", since=killed), 120.0, "g1_0 on its newest task", site.procs)
     back = min(s["t"] for s in site.seen.states("g1_0", since=killed))
