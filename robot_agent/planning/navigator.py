@@ -16,6 +16,13 @@ from robot_agent.planning.route_field import nearest_free_cell
 Cell = tuple[int, int]
 Twist = tuple[float, float, float]
 
+FRESH_SEARCH_CELLS = 30_000
+"""A map change this large is searched afresh rather than repaired. D* Lite's repair visits
+every changed cell and its neighbours: closing or reopening the production floor for a
+discharge (88,000 cells at 0.1 m) took 0.6-2.2 s on one core of the 2-core test machine, with
+the agent's control loop and its state reports stalled, where a fresh search took 0.01-0.8 s.
+A zone of 15,000 cells is repaired in 0.1-0.4 s, about as fast as searched afresh."""
+
 
 class Navigator:
     """Holds one D* Lite search per goal and replans it incrementally as the map changes."""
@@ -50,9 +57,14 @@ class Navigator:
 
     def map_changed(self, changed: Mapping[Cell, bool]) -> None:
         """Tell the search which inflated cells the obstacle layer changed."""
-        if self._dstar is not None and changed:
+        if self._dstar is None or not changed:
+            return
+        if len(changed) >= FRESH_SEARCH_CELLS:
+            self._dstar = DStarLite(self.layer.inflated, self._dstar.start, self._dstar.goal,
+                                    self.layer.static.resolution)
+        else:
             self._dstar.update_cells(changed)
-            self._path_start = None
+        self._path_start = None
 
     def step(self, pose: tuple[float, float, float], velocity: Twist) -> Twist | None:
         """One control period: the velocity command, or None when no route exists now."""

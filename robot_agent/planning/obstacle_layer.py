@@ -82,6 +82,6 @@ class ObstacleLayer:
 
     def _combine(self) -> dict[Cell, bool]:
         inflated = self._static_inflated | self._dynamic | self._keep_out
-        changed_rc = np.argwhere(inflated != self.inflated)
+        rows, cols = np.nonzero(inflated != self.inflated)
         self.inflated = inflated
-        return {(int(r), int(c)): bool(inflated[r, c]) for r, c in changed_rc}
+        return dict(zip(zip(rows.tolist(), cols.tolist()), inflated[rows, cols].tolist()))

@@ -7,10 +7,12 @@ import math
 import numpy as np
 import pytest
 
+from robot_agent.planning.dstar_lite import DStarLite
 from robot_agent.planning.mppi import MPPI, MPPIConfig
-from robot_agent.planning.navigator import Navigator
+from robot_agent.planning.navigator import FRESH_SEARCH_CELLS, Navigator
 from robot_agent.planning.obstacle_layer import ObstacleLayer
 from robot_agent.planning.occupancy import OccupancyGrid
+from robot_agent.planning.zone_cells import ZoneCells
 from shared.facility import load_facility
 
 DT = 0.05
@@ -82,3 +84,29 @@ def test_returns_near_mapped_walls_are_not_new_obstacles() -> None:
     nav = _stack(facility)
     wall_points = np.stack([np.full(20, 44.0), np.linspace(0.5, 4.5, 20)], axis=1)  # elec_west_a
     assert nav.layer.update(wall_points, stamp=0.0) == {}
+
+
+def test_a_zone_closed_and_reopened_is_routed_round_and_then_through_again() -> None:
+    # The production floor is 88,000 cells: the navigator searches afresh instead of repairing.
+    facility = load_facility("default")
+    nav = _stack(facility)
+    zones = ZoneCells(nav.layer.static)
+    start, goal = (46.0, 15.0), (5.0, 28.5)  # the dock bay to the pipe rack aisle's west end
+    nav.set_goal(goal, start)
+    nav.step((*start, 0.0), (0.0, 0.0, 0.0))
+    open_route = nav.path_xy.copy()
+    floor = [z for z in facility.zones if z.id == "production_floor"]
+    assert any(floor[0].contains(x, y) for x, y in open_route)  # the short way crosses the floor
+    changed = nav.layer.keep_out(zones.cells(floor))
+    assert len(changed) >= FRESH_SEARCH_CELLS
+    nav.map_changed(changed)
+    nav.step((*start, 0.0), (0.0, 0.0, 0.0))
+    closed_route = nav.path_xy.copy()
+    cells = [nav.layer.static.world_to_cell(x, y) for x, y in closed_route[:-1]]
+    assert cells and not any(nav.layer.inflated[c] for c in cells)  # round the floor, not across
+    fresh = DStarLite(nav.layer.inflated, nav.layer.static.world_to_cell(*start),
+                      nav.layer.static.world_to_cell(*goal), nav.layer.static.resolution)
+    assert len(fresh.path()) == len(closed_route)
+    nav.map_changed(nav.layer.keep_out(None))
+    nav.step((*start, 0.0), (0.0, 0.0, 0.0))
+    assert np.allclose(nav.path_xy, open_route)
