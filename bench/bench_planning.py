@@ -1,4 +1,5 @@
-"""Planning benchmarks: D* Lite incremental replans vs A* from scratch, and the MPPI rate.
+"""Planning benchmarks: D* Lite incremental replans vs A* from scratch, the MPPI rate, and a
+zone closed and reopened for a discharge (a fresh search against D* Lite's repair).
 
 Run from the repository root::
 
@@ -30,7 +31,11 @@ import numpy.typing as npt  # noqa: E402
 from robot_agent.planning.astar import Cell, astar  # noqa: E402
 from robot_agent.planning.dstar_lite import DStarLite  # noqa: E402
 from robot_agent.planning.mppi import MPPI, MPPIConfig  # noqa: E402
+from robot_agent.planning.navigator import FRESH_SEARCH_CELLS, Navigator  # noqa: E402
+from robot_agent.planning.obstacle_layer import ObstacleLayer  # noqa: E402
 from robot_agent.planning.occupancy import OccupancyGrid  # noqa: E402
+from robot_agent.planning.zone_cells import ZoneCells  # noqa: E402
+from shared.facility import load_facility  # noqa: E402
 
 ROWS, COLS, RES = 300, 400, 0.1  # a 40 m x 30 m floor
 
@@ -53,6 +58,22 @@ class MPPIResult:
     median_s: float
     p90_s: float
     rate_hz: float
+
+
+@dataclass
+class ZoneClosureResult:
+    cases: int
+    changed_cells_median: float
+    close_median_s: float
+    close_max_s: float
+    reopen_median_s: float
+    reopen_max_s: float
+    repair_close_median_s: float
+    repair_close_max_s: float
+    repair_reopen_median_s: float
+    repair_reopen_max_s: float
+    speedup_close_max: float
+    speedup_reopen_max: float
 
 
 def warehouse(seed: int = 0) -> npt.NDArray[np.bool_]:
@@ -139,7 +160,47 @@ def bench_mppi(iterations: int, seed: int = 0) -> MPPIResult:
     return MPPIResult(cfg.batch_size, cfg.time_steps, len(times), median, p90, 1.0 / median)
 
 
-def markdown(replan: ReplanResult, mppi: MPPIResult, peak_rss_mib: float) -> str:
+ZONES = ("production_floor", "chemical_storage", "electrical_room")
+GOALS = ((52.0, 19.0), (10.0, 30.0), (5.0, 5.0))
+"""From the dock bay (46, 15): a short walk, across the plant, and into the closed floor's far corner."""
+
+
+def bench_zone_closure() -> ZoneClosureResult:
+    """The agent's navigator on the default plant: each zone closed for a discharge and reopened,
+    for each goal; the time of the obstacle layer, the search and the next route, with the
+    navigator's fresh search for large changes and, as the baseline, D* Lite's repair alone."""
+    close, reopen, changed = _close_and_reopen(FRESH_SEARCH_CELLS)
+    repair_close, repair_reopen, _ = _close_and_reopen(math.inf)
+    med = statistics.median
+    return ZoneClosureResult(len(close), med(changed), med(close), max(close), med(reopen), max(reopen),
+                             med(repair_close), max(repair_close), med(repair_reopen), max(repair_reopen),
+                             max(repair_close) / max(close), max(repair_reopen) / max(reopen))
+
+
+def _close_and_reopen(fresh_search_cells: float) -> tuple[list[float], list[float], list[int]]:
+    """Seconds to close each zone, seconds to reopen it, and the cells that changed, per case."""
+    facility = load_facility("default")
+    static = OccupancyGrid.from_polygons(*facility.bounds, facility.obstacle_footprints(), 0.1)
+    zones = ZoneCells(static)
+    start = (46.0, 15.0, 0.0)
+    close, reopen, changed_counts = [], [], []
+    for zone in ZONES:
+        cells = zones.cells([z for z in facility.zones if z.id == zone])
+        for goal in GOALS:
+            nav = Navigator(ObstacleLayer(static, 0.45), MPPI(MPPIConfig()), fresh_search_cells=fresh_search_cells)
+            nav.set_goal(goal, start[:2])
+            nav.step(start, (0.0, 0.0, 0.0))
+            for mask, out in ((cells, close), (None, reopen)):
+                t0 = time.perf_counter()
+                changed = nav.layer.keep_out(mask)
+                nav.map_changed(changed)
+                nav.step(start, (0.0, 0.0, 0.0))
+                out.append(time.perf_counter() - t0)
+            changed_counts.append(len(changed))
+    return close, reopen, changed_counts
+
+
+def markdown(replan: ReplanResult, mppi: MPPIResult, zone: ZoneClosureResult, peak_rss_mib: float) -> str:
     lines = [
         f"| D* Lite vs A* ({COLS}x{ROWS} grid, {RES} m cells) | value |",
         "|---|---|",
@@ -157,6 +218,15 @@ def markdown(replan: ReplanResult, mppi: MPPIResult, peak_rss_mib: float) -> str
         f"| compute() p90 | {mppi.p90_s * 1e3:.2f} ms |",
         f"| rate (1 / median) | {mppi.rate_hz:.0f} Hz |",
         "",
+        f"| zone closed and reopened ({zone.cases} zone x goal cases, default plant) | navigator | D* Lite repair only |",
+        "|---|---|---|",
+        f"| changed cells (median) | {zone.changed_cells_median:g} | |",
+        f"| close: layer + search + route, median / max | {zone.close_median_s * 1e3:.0f} / {zone.close_max_s * 1e3:.0f} ms"
+        f" | {zone.repair_close_median_s * 1e3:.0f} / {zone.repair_close_max_s * 1e3:.0f} ms |",
+        f"| reopen, median / max | {zone.reopen_median_s * 1e3:.0f} / {zone.reopen_max_s * 1e3:.0f} ms"
+        f" | {zone.repair_reopen_median_s * 1e3:.0f} / {zone.repair_reopen_max_s * 1e3:.0f} ms |",
+        f"| worst case, repair / navigator | close {zone.speedup_close_max:.1f}x, reopen {zone.speedup_reopen_max:.1f}x | |",
+        "",
         f"Peak RSS: {peak_rss_mib:.0f} MiB",
     ]
     return "\n".join(lines)
@@ -173,12 +243,14 @@ def main() -> None:
 
     replan = bench_replan(args.replans)
     mppi = bench_mppi(args.mppi_iters)
+    zone = bench_zone_closure()
     peak_rss_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # KiB on Linux
-    print(markdown(replan, mppi, peak_rss_mib))
+    print(markdown(replan, mppi, zone, peak_rss_mib))
     if args.json:
         payload = {
             "replan": asdict(replan),
             "mppi": asdict(mppi),
+            "zone_closure": asdict(zone),
             "peak_rss_mib": peak_rss_mib,
             "python": platform.python_version(),
             "numpy": np.__version__,

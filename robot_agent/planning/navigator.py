@@ -27,15 +27,18 @@ A zone of 15,000 cells is repaired in 0.1-0.4 s, about as fast as searched afres
 class Navigator:
     """Holds one D* Lite search per goal and replans it incrementally as the map changes."""
 
-    def __init__(self, layer: ObstacleLayer, mppi: MPPI, lookahead_m: float = 4.0) -> None:
+    def __init__(self, layer: ObstacleLayer, mppi: MPPI, lookahead_m: float = 4.0,
+                 fresh_search_cells: float = FRESH_SEARCH_CELLS) -> None:
         """Args:
             layer: the map the planners use.
             mppi: the local planner.
             lookahead_m: how much of the global path MPPI follows at once, metres.
+            fresh_search_cells: see FRESH_SEARCH_CELLS (inf: always repair).
         """
         self.layer = layer
         self.mppi = mppi
         self.lookahead_m = lookahead_m
+        self.fresh_search_cells = fresh_search_cells
         self.goal: tuple[float, float] | None = None
         self._dstar: DStarLite | None = None
         self._path_start: Cell | None = None
@@ -59,7 +62,7 @@ class Navigator:
         """Tell the search which inflated cells the obstacle layer changed."""
         if self._dstar is None or not changed:
             return
-        if len(changed) >= FRESH_SEARCH_CELLS:
+        if len(changed) >= self.fresh_search_cells:
             self._dstar = DStarLite(self.layer.inflated, self._dstar.start, self._dstar.goal,
                                     self.layer.static.resolution)
         else:
