@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -105,10 +106,6 @@ class Zone:
         """Metres from (x, y) to the zone: 0 inside, else to its nearest edge."""
         return 0.0 if self.contains(x, y) else _distance_to_polyline((x, y), self.polygon + self.polygon[:1])
 
-    def depth(self, x: float, y: float) -> float:
-        """Metres from (x, y) inside the zone to its nearest edge; 0 outside."""
-        return _distance_to_polyline((x, y), self.polygon + self.polygon[:1]) if self.contains(x, y) else 0.0
-
 
 @dataclass(frozen=True)
 class Valve:
@@ -201,6 +198,21 @@ class Facility:
     def zone_at(self, x: float, y: float) -> Zone | None:
         """The first zone containing the point, in file order."""
         return next((z for z in self.zones if z.contains(x, y)), None)
+
+    def doorway_distance(self, zone: Zone, x: float, y: float) -> float:
+        """Metres from (x, y) to the nearest stretch of the zone's outline that no wall lines
+        (a door, an open side), to `OUTLINE_STEP_M`; inf for a zone walled all round."""
+        openings = self._openings[zone.id]
+        return float(np.min(np.hypot(openings[:, 0] - x, openings[:, 1] - y))) if len(openings) else math.inf
+
+    @cached_property
+    def _openings(self) -> dict[str, npt.NDArray[np.float64]]:
+        """Per zone, the points of its outline (every `OUTLINE_STEP_M`) that no wall covers."""
+        openings = {}
+        for zone in self.zones:
+            outline = _sample_outline(zone.polygon, OUTLINE_STEP_M)
+            openings[zone.id] = outline[~_covered_by_walls(outline, self.walls)]
+        return openings
 
 
 def wall_footprint(wall: Wall) -> npt.NDArray[np.float64]:
@@ -476,6 +488,32 @@ def parse_facility(text: str, source: str = "<facility>") -> Facility:
 
     return Facility(name, bounds, tuple(walls), tuple(equipment), tuple(zones), tuple(pipes),
                     tuple(checkpoints), tuple(docks), tuple(suppression), tuple(circuits))
+
+
+OUTLINE_STEP_M = 0.05
+"""Spacing of the points `Facility.doorway_distance` samples a zone's outline at."""
+
+
+def _sample_outline(polygon: tuple[tuple[float, float], ...], step: float) -> npt.NDArray[np.float64]:
+    """Points along a closed polygon's edges, no more than `step` apart, (K, 2)."""
+    parts = []
+    for a, b in zip(polygon, polygon[1:] + polygon[:1]):
+        n = max(1, math.ceil(math.dist(a, b) / step))
+        parts.append(np.linspace(a, b, n, endpoint=False))
+    return np.concatenate(parts)
+
+
+def _covered_by_walls(points: npt.NDArray[np.float64], walls: tuple[Wall, ...]) -> npt.NDArray[np.bool_]:
+    """Which points (K, 2) lie on some wall's floor outline (`wall_footprint`), to 1 mm."""
+    covered = np.zeros(len(points), dtype=bool)
+    for wall in walls:
+        start, d = np.array(wall.start), np.subtract(wall.end, wall.start)
+        length = max(float(np.hypot(*d)), 1e-9)
+        rel = points - start
+        along = rel @ d / length
+        across = np.abs(rel[:, 0] * d[1] - rel[:, 1] * d[0]) / length
+        covered |= (along >= -1e-3) & (along <= length + 1e-3) & (across <= wall.thickness / 2 + 1e-3)
+    return covered
 
 
 def _distance_to_polyline(p: tuple[float, float], points: tuple[tuple[float, float], ...]) -> float:

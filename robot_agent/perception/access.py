@@ -7,7 +7,7 @@ authorised worker into it at 3 a.m., so we read the last two terms as one ("not 
     alert = ruled(zone) ∧ ¬(known ∧ authorized ∧ role ∈ rule.roles ∧ hour ∈ rule.hours)
 
 - ruled(zone): the point lies in a zone with an `AccessRule` (the facility's restricted
-  zones), at least `EDGE_M` inside it. Outside every zone, or in a zone without a rule,
+  zones), at least `EDGE_M` from its doorways. Outside every zone, or in a zone without a rule,
   nobody alerts.
 - known: the personnel database matched the person (cosine >= threshold). An unknown person
   is never allowed in a ruled zone, whatever the hour.
@@ -29,7 +29,7 @@ from shared.facility import AccessRule, Facility
 
 
 EDGE_M = 0.5
-"""How far inside a ruled zone a person must stand to be in it (`check_access`'s margin)."""
+"""How far from a ruled zone's doorways a person inside it must stand to be in it (`check_access`'s margin)."""
 
 
 @dataclass(frozen=True)
@@ -54,15 +54,17 @@ def check_access(facility: Facility, xy: tuple[float, float], hour: float,
     """Decide whether a person at world `xy` (metres) at `hour` (0..24) raises an intruder alert.
 
     `who` is the personnel database's Match, or a role (a known, authorised person with that
-    role: scenario ground truth), or None (nobody recognised). A person less than `margin_m`
-    inside a ruled zone is at its edge, not in it: a position measured to a few decimetres puts
-    a worker walking past a restricted room's door inside the room."""
+    role: scenario ground truth), or None (nobody recognised). A person inside a ruled zone but
+    less than `margin_m` from a doorway (a stretch of its outline no wall lines) is at its edge,
+    not in it: a position measured to a few decimetres puts a worker walking past a restricted
+    room's door inside the room. Along a wall no such doubt arises (perception moves a person
+    placed behind a wall in front of it), so an intruder hugging a wall is in the room."""
     if not math.isfinite(hour):
         raise ValueError(f"hour {hour} is not finite")
     zone = facility.zone_at(float(xy[0]), float(xy[1]))
     if zone is None or zone.access is None:
         return AccessDecision(False, zone.id if zone else None, "open area" if zone is None else "open zone")
-    if zone.depth(float(xy[0]), float(xy[1])) < margin_m:
+    if facility.doorway_distance(zone, float(xy[0]), float(xy[1])) < margin_m:
         return AccessDecision(False, zone.id, "at the zone's edge")
     rule: AccessRule = zone.access
     if isinstance(who, str):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from shared.facility import FacilityError, load_facility, parse_facility
@@ -103,5 +105,11 @@ def test_a_zones_distance_is_zero_inside_and_to_the_nearest_edge_outside() -> No
     assert room.distance(50.0, 6.0) == 0.0
     assert room.distance(43.3, 8.0) == pytest.approx(0.7)  # west of its wall
     assert room.distance(40.0, 15.0) == pytest.approx(5.0)  # off its north-west corner: 3-4-5
-    assert room.depth(44.3, 6.0) == pytest.approx(0.3)  # just in at its door
-    assert room.depth(50.0, 6.0) == pytest.approx(6.0) and room.depth(43.3, 8.0) == 0.0
+
+
+def test_a_doorway_is_the_stretch_of_a_zones_outline_that_no_wall_lines() -> None:
+    facility = load_facility("default")
+    room = facility.zone_at(50.0, 6.0)  # the electrical room: its west door spans y 5-7 on x = 44
+    assert facility.doorway_distance(room, 44.3, 6.0) == pytest.approx(0.3, abs=0.05)  # in the door
+    assert facility.doorway_distance(room, 44.3, 9.0) == pytest.approx(math.hypot(0.3, 2.0), abs=0.06)
+    assert facility.doorway_distance(room, 59.5, 0.5) == pytest.approx(math.hypot(15.5, 4.5), abs=0.06)

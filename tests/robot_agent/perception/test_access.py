@@ -84,3 +84,10 @@ def test_a_person_in_a_restricted_rooms_doorway_is_at_its_edge_not_in_it(facilit
         assert not decision.alert and decision.reason == "at the zone's edge"
     assert check_access(facility, (51.0, 26.6), 12.0, None).alert
     assert check_access(facility, (51.0, 26.3), 12.0, None, margin_m=0.0).alert
+
+
+def test_a_person_hugging_a_restricted_rooms_wall_is_in_it(facility):
+    # The quality lab (x 30-42, y 32-40) has one door, on its west wall at y 34-36.
+    assert check_access(facility, (30.3, 38.5), 12.0, None).alert  # along the west wall, 2.5 m from the door
+    assert check_access(facility, (36.0, 39.8), 12.0, None).alert  # against the north wall
+    assert not check_access(facility, (30.3, 35.5), 12.0, None).alert  # in the doorway
