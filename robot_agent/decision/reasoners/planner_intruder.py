@@ -5,7 +5,7 @@ a false alarm), approach to a few metres (another way round when the direct one 
 challenge them verbally, ask the control center for a perimeter, alert security, then keep
 tracking: every few seconds look again, update the perimeter with the intruder's position and
 follow. Out of sight, the perimeter and security are asked for at once and the robot walks on to
-where the person was heading. Security takes over after HANDOVER_S; a person lost for LOST_S
+where the person was heading, then looks all round from there. Security takes over after HANDOVER_S; a person lost for LOST_S
 ends it too.
 """
 
@@ -35,6 +35,10 @@ CHALLENGE_AFTER_S = 45.0
 SAME_PERSON_M = 4.0
 FACE_WITHIN = math.radians(25.0)
 """Turn to a tracked person once they are this far off the camera's axis."""
+SWEEP = math.radians(60.0)
+"""Out of sight where they were heading, each look after the first turns this much further
+(the camera sees 73 degrees across), all round: in trials an intruder walked past a tracking
+robot's shoulder and paced behind it while it faced their old heading for 17 s."""
 DETECT = "perception_person_detect"
 ALERT = "actuation_alert"
 THREAT = "reasoning_intruder_threat"
@@ -174,8 +178,14 @@ def _lost(h: History, inc: Incident, seen: list[tuple[float, Mapping[str, Any]]]
     if not isinstance(move, str):
         return move
     if not h.tried(LOCOMOTION, fresh=True, action="face"):
-        return Call(f"Not in sight: turn to where they were heading, {fmt(guess)}.", LOCOMOTION,
-                    {"action": "face", "x": guess[0], "y": guess[1]})
+        turns = sum(1 for s in h.calls(LOCOMOTION, action="face") if s.stamp > last_t)
+        if turns == 0:
+            return Call(f"Not in sight: turn to where they were heading, {fmt(guess)}.", LOCOMOTION,
+                        {"action": "face", "x": guess[0], "y": guess[1]})
+        yaw = math.atan2(guess[1] - robot[1], guess[0] - robot[0]) + turns * SWEEP
+        aim = (robot[0] + math.cos(yaw), robot[1] + math.sin(yaw))
+        return Call(f"Not there either: look all round, {math.degrees(turns * SWEEP) % 360:.0f} deg on from "
+                    "their heading.", LOCOMOTION, {"action": "face", "x": aim[0], "y": aim[1]})
     return Wait(f"Look for them again in {RECHECK_S:g} s.", RECHECK_S)
 
 

@@ -434,6 +434,36 @@ def test_smoke_alone_among_chemicals_calls_the_fire_brigade_and_is_not_flooded(f
     assert r.outcome == "handed_over" and r.steps[-1].stamp - inc.opened_at >= SMOKE_WATCH_S
 
 
+def test_an_intruder_who_walked_behind_the_robot_is_found_by_looking_all_round(facility) -> None:
+    """Intruder seed 6 (25 Dec): the intruder walked past the tracking robot's shoulder and paced
+    behind it, while the robot faced where they had been heading, look after look, for 17 s."""
+    from tests.robot_agent.decision.fakes import FakePerson
+    plant, inc = intruder_scene(facility, 23.0, Identity(None, None, False, 4, 0.3))
+    person = plant.person
+    person.waypoints, person.speed = [person.xy, (41.0, 38.0)], 0.8
+    plant.advance(1.0)
+    response = Response(inc, PLANNER, default_orchestra(), plant.context())
+    response.step(plant.percepts.now)  # the first look sees them
+    plant.person = None
+    while not response.done and not any(s.thought.startswith("Not in sight: turn") for s in response.steps):
+        response.step(plant.percepts.now)
+        plant.advance(1.0)
+    plant.advance(1.0)  # turned to their heading; they stand 2 m behind the robot
+    x, y, yaw = plant.percepts.pose
+    plant.person = FakePerson([(x - 2.0 * math.cos(yaw), y - 2.0 * math.sin(yaw))], identity=person.identity)
+    lost = len(response.steps)
+    for _ in range(30):
+        if response.done or any(s.tool == "perception_person_detect" and s.ok and s.data["people"]
+                                for s in response.steps[lost:]):
+            break
+        response.step(plant.percepts.now)
+        plant.advance(1.0)
+    turns = [s for s in response.steps[lost:] if s.tool == "actuation_locomotion" and s.arguments["action"] == "face"]
+    assert turns and all("all round" in s.thought for s in turns)
+    assert any(s.tool == "perception_person_detect" and s.ok and s.data["people"] for s in response.steps[lost:])
+    assert not response.done
+
+
 def test_an_intruder_lost_from_sight_is_fenced_in_at_once_and_searched_for_where_they_went(facility) -> None:
     """Out of sight before the challenge (through a door, behind a machine): the perimeter (where
     they were last seen) and security are asked for at once, and the robot walks on their way."""
