@@ -5,8 +5,8 @@ a false alarm), approach to a few metres (another way round when the direct one 
 challenge them verbally, ask the control center for a perimeter, alert security, then keep
 tracking: every few seconds look again, update the perimeter with the intruder's position and
 follow. Out of sight, the perimeter and security are asked for at once and the robot walks on to
-where the person was heading, then looks all round from there. Security takes over after HANDOVER_S; a person lost for LOST_S
-ends it too.
+where the person was heading, then looks all round from there. Security takes over after
+HANDOVER_S; a person lost for LOST_S ends it too.
 """
 
 from __future__ import annotations
