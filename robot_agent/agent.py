@@ -381,7 +381,8 @@ class Agent:
             self._last_frame_stamp = frame.stamp
             looked = self._sense(frame, now, pose)
         self.responder.refresh(now, self.watch.hour(now), pose, self._checkpoint_at(pose), self._inbox.thermal,
-                               self._inbox.fleet(now, self.config.robot_id), self.watch, looked)
+                               self._inbox.fleet(now, self.config.robot_id), self.watch, looked,
+                               self.glance.people(now))
         self.responder.step(now)
         self.locomotion.command(*self._drive(pose, velocity, now), now)
         self._publish_state(tick.tick, odom, now)

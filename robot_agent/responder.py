@@ -26,7 +26,7 @@ from __future__ import annotations
 import json
 import logging
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
 import zenoh
@@ -109,12 +109,14 @@ class Responder:
 
     def refresh(self, now: float, hour: float, pose: tuple[float, float, float], checkpoint: str | None,
                 thermal: ThermalFrame | None, fleet: dict[str, tuple[float, float]], watch: HazardWatch | None,
-                frame: tuple[float, list[Sighting]] | None = None) -> None:
+                frame: tuple[float, list[Sighting]] | None = None,
+                lidar_people: Sequence[tuple[float, float]] = ()) -> None:
         """Bring the percepts up to this tick: pose, time, the thermal frame, the other robots'
-        positions, and when a frame was looked at, its sightings with the watch's tracks, fire
-        stages and identities."""
+        positions, the person-sized things the lidar sees, and when a frame was looked at, its
+        sightings with the watch's tracks, fire stages and identities."""
         p = self.percepts
         p.now, p.hour, p.pose, p.checkpoint, p.thermal, p.fleet = now, hour, pose, checkpoint, thermal, fleet
+        p.lidar_people = list(lidar_people)
         if frame is not None:
             p.frame_stamp, p.sightings = frame[0], list(frame[1])
         if watch is not None:

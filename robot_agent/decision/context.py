@@ -92,6 +92,9 @@ class Percepts:
         camera_hfov: horizontal field of view of the head camera, radians.
         camera_range_m: farthest a fire or person is made out in the image, metres.
         fleet: the other robots' latest positions, robot id -> (x, y) (from their states).
+        lidar_people: where the head lidar sees person-sized things now, all round (the glance's
+            live tracks, `decision.glance`): it cannot tell who they are, but it sees those beside
+            and behind the robot that the camera does not.
     """
 
     now: float = 0.0
@@ -107,6 +110,7 @@ class Percepts:
     camera_hfov: float = math.radians(72.9)
     camera_range_m: float = 12.0
     fleet: Mapping[str, XY] = field(default_factory=dict)
+    lidar_people: Sequence[XY] = ()
 
     @property
     def xy(self) -> XY:

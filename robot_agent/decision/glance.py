@@ -49,6 +49,8 @@ second the track went unseen."""
 WALK_MPS = 1.5
 LOST_S = 3.0
 """A lidar track unseen this long is dropped (behind a machine for longer)."""
+LIVE_S = 0.5
+"""A lidar track seen this recently is where it was (scans come at 10 Hz)."""
 REMEMBER_S = 15.0
 """A done track dropped this long ago still marks a new track that starts where it could have
 walked to (`ASSOCIATE_M` plus `WALK_MPS` a second) as done."""
@@ -137,6 +139,11 @@ class Glance:
             else:
                 log.info("%s: lost lidar track %s near %s: looks in there from (%.1f, %.1f)", self.robot_id,
                          self.target.track_id, self.look.zone.id, *self.look.post)
+
+    def people(self, now: float) -> list[tuple[float, float]]:
+        """Where the live tracks were in the scans of the last `LIVE_S`: for a response that lost
+        a person from the camera's view (`Percepts.lidar_people`)."""
+        return [t.position for t in self.tracks if now - t.last_seen <= LIVE_S]
 
     def update(self, now: float, watch: HazardWatch, xy: tuple[float, float]) -> Intent | None:
         """The legs' intent now, from `xy`: facing and nearing the track looked at; None: nothing to look at."""

@@ -57,6 +57,11 @@ def in_view(p: Percepts, xy: XY) -> bool:
     return d <= p.camera_range_m and (d < 0.5 or off <= p.camera_hfov / 2)
 
 
+def bearing_deg(p: Percepts, xy: XY) -> float:
+    """The facility-frame bearing of `xy` from the robot, whole degrees."""
+    return rounded(math.degrees(math.atan2(xy[1] - p.pose[1], xy[0] - p.pose[0])), 0)
+
+
 def seen_at(p: Percepts, kind: str, xy: XY) -> bool:
     """A fire (or smoke) at `xy`: tracked or placed within SAME_OBJECT_M of it, or, while the
     point is in view beyond depth range, detected in the frame where depth cannot place it."""
@@ -145,20 +150,19 @@ def perception_depth_localize(ctx: ToolContext, track_id: str) -> dict[str, Any]
     t = find_track(ctx, track_id)
     seen = nearest_sighting(p, t.kind, t.position)
     position = seen.world if seen is not None else (*t.position, float(t.attributes.get("z", 0.0)))
-    bearing = math.degrees(math.atan2(position[1] - p.pose[1], position[0] - p.pose[0]))
     return {"track_id": t.track_id, "kind": t.kind, "position": xy_list(position),
             "source": "depth" if seen is not None else "track",
             "std_m": rounded(math.sqrt(max(np.linalg.eigvalsh(t.cov).max(), 0.0))),
-            "distance_m": rounded(distance(p.pose, position), 1), "bearing_deg": rounded(bearing, 0),
+            "distance_m": rounded(distance(p.pose, position), 1), "bearing_deg": bearing_deg(p, position),
             "robot": xy_list(p.pose)}
 
 
 @tool("perception")
 def perception_person_detect(ctx: ToolContext) -> dict[str, Any]:
-    """People the robot tracks: position, velocity, the zone they are in, how far they are.
+    """People the robot tracks: position, velocity, the zone they are in, how far they are; and the person-sized things the head lidar sees all round.
 
     Returns:
-        robot [x, y, yaw], frame_people (people in the latest frame), people [{track_id, position, velocity, speed_mps, zone, distance_m, age_s}].
+        robot [x, y, yaw], frame_people (people in the latest frame), people [{track_id, position, velocity, speed_mps, zone, distance_m, age_s}], lidar [{position, distance_m, bearing_deg}] (not identified: beside and behind the robot too).
     """
     p = ctx.percepts
     people = []
@@ -166,7 +170,11 @@ def perception_person_detect(ctx: ToolContext) -> dict[str, Any]:
         if t.kind == "person":
             zone = ctx.facility.zone_at(*t.position)
             people.append({**_track_row(p, t), "zone": zone.id if zone else None})
-    return {"robot": xy_list(p.pose), "frame_people": sum(s.kind == "person" for s in p.sightings), "people": people}
+    lidar = [{"position": xy_list(xy), "distance_m": rounded(distance(p.pose, xy), 1),
+              "bearing_deg": bearing_deg(p, xy)}
+             for xy in p.lidar_people]
+    return {"robot": xy_list(p.pose), "frame_people": sum(s.kind == "person" for s in p.sightings), "people": people,
+            "lidar": lidar}
 
 
 @tool("perception")

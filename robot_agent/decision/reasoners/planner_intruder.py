@@ -4,9 +4,10 @@ Detect, re-identify, apply the zone and hours rule (a person it allows ends the 
 a false alarm), approach to a few metres (another way round when the direct one is blocked),
 challenge them verbally, ask the control center for a perimeter, alert security, then keep
 tracking: every few seconds look again, update the perimeter with the intruder's position and
-follow. Out of sight, the perimeter and security are asked for at once and the robot walks on to
-where the person was heading, then looks all round from there. Security takes over after
-HANDOVER_S; a person lost for LOST_S ends it too.
+follow. Out of the camera's view, the perimeter and security are asked for at once and the
+robot turns to where the head lidar, which sees all round, sees a person-sized thing near where
+they went; if it sees none, the robot walks on to where the person was heading and looks all
+round from there. Security takes over after HANDOVER_S; a person lost for LOST_S ends it too.
 """
 
 from __future__ import annotations
@@ -46,24 +47,34 @@ CHALLENGE = ("This is a restricted area and you are not authorised to be here. "
              "Stay where you are and identify yourself; security has been called.")
 
 
-def sightings(h: History, inc: Incident) -> list[tuple[float, Mapping[str, Any]]]:
-    """(stamp, person row) of the intruder in every look, following them across track ids."""
+def sightings(h: History, inc: Incident) -> tuple[list[tuple[float, Mapping[str, Any]]], XY | None]:
+    """(stamp, person row) of the intruder in every look the camera saw them, following them
+    across track ids; and where the lidar sees them in the latest look if the camera did not.
+
+    Between the camera's sightings the lidar's person-sized thing nearest their last position
+    carries the trail on (the lidar sees all round, the camera 73 degrees), so that the camera's
+    next track of them, wherever they walked meanwhile, is known for theirs."""
     out: list[tuple[float, Mapping[str, Any]]] = []
-    tid, last = inc.track_id, inc.xy
+    tid, last, lidar = inc.track_id, inc.xy, None
     for step in h.calls(DETECT):
         if not step.ok:
             continue
         rows = step.data["people"]
         row = next((r for r in rows if r["track_id"] == tid), None) or _nearest(rows, last)
         if row is not None:
-            tid, last = row["track_id"], (row["position"][0], row["position"][1])
+            tid, last, lidar = row["track_id"], (row["position"][0], row["position"][1]), None
             out.append((step.stamp, row))
-    return out
+            continue
+        lidar = _nearest(step.data["lidar"], last)
+        lidar = None if lidar is None else (lidar["position"][0], lidar["position"][1])
+        last = lidar or last
+    return out, lidar
 
 
 def _nearest(rows: list[Mapping[str, Any]], xy: XY) -> Mapping[str, Any] | None:
+    """The row whose position is nearest `xy`, within SAME_PERSON_M; None if none is."""
     def gap(r: Mapping[str, Any]) -> float:
-        return ((r["position"][0] - xy[0]) ** 2 + (r["position"][1] - xy[1]) ** 2) ** 0.5
+        return math.dist(r["position"][:2], xy)
     near = [r for r in rows if gap(r) <= SAME_PERSON_M]
     return min(near, key=gap, default=None)
 
@@ -72,10 +83,10 @@ def respond(h: History, inc: Incident, now: float) -> Decision:
     look = h.last(DETECT, fresh=True)
     if look is None:
         return Call("Where is the person now?", DETECT, {})
-    seen = sightings(h, inc)
+    seen, lidar = sightings(h, inc)
     person = seen[-1][1] if seen and seen[-1][0] == look.stamp else None
     if person is None:
-        return _lost(h, inc, seen, now, tuple(look.data["robot"][:2]))
+        return _lost(h, inc, seen, lidar, now, tuple(look.data["robot"][:2]))
     step = _identify(h, person)
     if step is not None:
         return step
@@ -153,10 +164,11 @@ def _perimeter(tid: str, thought: str, last_seen: XY | None = None) -> Call:
                                  "text": "intruder out of sight"})
 
 
-def _lost(h: History, inc: Incident, seen: list[tuple[float, Mapping[str, Any]]], now: float,
+def _lost(h: History, inc: Incident, seen: list[tuple[float, Mapping[str, Any]]], lidar: XY | None, now: float,
           robot: XY) -> Decision:
-    """Out of sight: the perimeter and security first (they need not wait for a challenge), then
-    walk to where the person was heading and look there; security takes over after LOST_S."""
+    """Out of the camera's view: the perimeter and security first (they need not wait for a
+    challenge), then turn to them where the lidar sees them, or else walk to where they were
+    heading and look all round there; security takes over after LOST_S."""
     last_t, last = seen[-1] if seen else (inc.opened_at, None)
     last_xy = (last["position"][0], last["position"][1]) if last else inc.xy
     if now - last_t >= LOST_S:
@@ -171,22 +183,35 @@ def _lost(h: History, inc: Incident, seen: list[tuple[float, Mapping[str, Any]]]
         return Call("Alert human security: an intruder, out of sight for now.", ALERT,
                     {"to": "security", "text": f"Intruder last seen at {fmt(last_xy)}, out of sight; the robot "
                                                "is searching."})
-    velocity = last["velocity"] if last else (0.0, 0.0)
-    dt = min(now - last_t, SEARCH_AHEAD_S)
-    guess = (last_xy[0] + velocity[0] * dt, last_xy[1] + velocity[1] * dt)
-    move = approach(h, guess, robot, APPROACH_M, "Not in sight: search where they were heading")
+    if lidar is not None:
+        target, why = lidar, "The lidar sees someone where they went: walk up to them"
+    else:
+        velocity = last["velocity"] if last else (0.0, 0.0)
+        dt = min(now - last_t, SEARCH_AHEAD_S)
+        target, why = (last_xy[0] + velocity[0] * dt, last_xy[1] + velocity[1] * dt), \
+            "Not in sight: search where they were heading"
+    move = approach(h, target, robot, APPROACH_M, why)
     if not isinstance(move, str):
         return move
     if not h.tried(LOCOMOTION, fresh=True, action="face"):
-        turns = sum(1 for s in h.calls(LOCOMOTION, action="face") if s.stamp > last_t)
-        if turns == 0:
-            return Call(f"Not in sight: turn to where they were heading, {fmt(guess)}.", LOCOMOTION,
-                        {"action": "face", "x": guess[0], "y": guess[1]})
-        yaw = math.atan2(guess[1] - robot[1], guess[0] - robot[0]) + turns * SWEEP
-        aim = (robot[0] + math.cos(yaw), robot[1] + math.sin(yaw))
-        return Call(f"Not there either: look all round, {math.degrees(turns * SWEEP) % 360:.0f} deg on from "
-                    "their heading.", LOCOMOTION, {"action": "face", "x": aim[0], "y": aim[1]})
+        return _look_for(h, target, lidar is not None, robot, last_t)
     return Wait(f"Look for them again in {RECHECK_S:g} s.", RECHECK_S)
+
+
+def _look_for(h: History, target: XY, by_lidar: bool, robot: XY, last_t: float) -> Call:
+    """Turn to the lidar's person-sized thing; with none, to where they were heading, then all round."""
+    if by_lidar:
+        return Call(f"Not in the camera's view, but the lidar sees someone at {fmt(target)}, "
+                    f"{math.dist(target, robot):.1f} m away, where they went: turn to them.", LOCOMOTION,
+                    {"action": "face", "x": target[0], "y": target[1]})
+    turns = sum(1 for s in h.calls(LOCOMOTION, action="face") if s.stamp > last_t)
+    if turns == 0:
+        return Call(f"Not in sight: turn to where they were heading, {fmt(target)}.", LOCOMOTION,
+                    {"action": "face", "x": target[0], "y": target[1]})
+    yaw = math.atan2(target[1] - robot[1], target[0] - robot[0]) + turns * SWEEP
+    aim = (robot[0] + math.cos(yaw), robot[1] + math.sin(yaw))
+    return Call(f"Not there either: look all round, {math.degrees(turns * SWEEP) % 360:.0f} deg on from "
+                "their heading.", LOCOMOTION, {"action": "face", "x": aim[0], "y": aim[1]})
 
 
 def _cleared(h: History, threat: Mapping[str, Any]) -> Decision:

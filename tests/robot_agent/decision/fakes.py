@@ -42,6 +42,7 @@ from shared.messages import (
 
 TRACK_AGE_S = 10.0
 WALK_MPS = 1.0
+LIDAR_RANGE_M = 15.0
 XY = tuple[float, float]
 
 
@@ -258,6 +259,8 @@ class FakePlant:
         self.fire: FakeFire | None = None
         self.spot: FakeHotSpot | None = None
         self.person: FakePerson | None = None
+        self.lidar = False
+        """The head lidar sees the person all round, within LIDAR_RANGE_M."""
         self._stage = FireStageEstimator()
         self._first_seen: dict[str, float] = {}
         self._last_seen: dict[str, float] = {}
@@ -361,6 +364,8 @@ class FakePlant:
                                 self._first_seen["person-1"], self.person.velocity))
             if math.dist(p.pose[:2], self.person.xy) <= 6:
                 identities["person-1"] = self.person.identity
+        p.lidar_people = [self.person.xy] if self.lidar and self.person is not None and \
+            math.dist(p.pose[:2], self.person.xy) <= LIDAR_RANGE_M else []
         p.tracks, p.fire_stages = tracks, stages
         p.identities = {**p.identities, **identities}
         p.frame_stamp = p.now

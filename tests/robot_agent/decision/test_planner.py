@@ -16,7 +16,9 @@ from robot_agent.decision.react import Budget, Response
 from robot_agent.decision.reasoners import make_reasoner
 from robot_agent.decision.reasoners.base import Call, Step
 from shared.facility import Facility, load_facility, parse_facility, resolve_facility_path
-from tests.robot_agent.decision.fakes import actions, fire_scene, first, intruder_scene, pipe_scene, run_response, tools
+from tests.robot_agent.decision.fakes import (
+    FakePlant, actions, fire_scene, first, intruder_scene, pipe_scene, run_response, tools,
+)
 
 PLANNER = make_reasoner("planner")
 
@@ -434,11 +436,12 @@ def test_smoke_alone_among_chemicals_calls_the_fire_brigade_and_is_not_flooded(f
     assert r.outcome == "handed_over" and r.steps[-1].stamp - inc.opened_at >= SMOKE_WATCH_S
 
 
-def test_an_intruder_who_walked_behind_the_robot_is_found_by_looking_all_round(facility) -> None:
-    """Intruder seed 6 (25 Dec): the intruder walked past the tracking robot's shoulder and paced
-    behind it, while the robot faced where they had been heading, look after look, for 17 s."""
+def _walked_behind(facility, lidar: bool) -> tuple[Response, FakePlant, int]:
+    """An intruder tracked walking north-east is lost from the camera's view; once the robot
+    turned to their heading, they stand 2 m behind it. (response, plant, steps before then)"""
     from tests.robot_agent.decision.fakes import FakePerson
     plant, inc = intruder_scene(facility, 23.0, Identity(None, None, False, 4, 0.3))
+    plant.lidar = lidar
     person = plant.person
     person.waypoints, person.speed = [person.xy, (41.0, 38.0)], 0.8
     plant.advance(1.0)
@@ -458,10 +461,35 @@ def test_an_intruder_who_walked_behind_the_robot_is_found_by_looking_all_round(f
             break
         response.step(plant.percepts.now)
         plant.advance(1.0)
-    turns = [s for s in response.steps[lost:] if s.tool == "actuation_locomotion" and s.arguments["action"] == "face"]
-    assert turns and all("all round" in s.thought for s in turns)
     assert any(s.tool == "perception_person_detect" and s.ok and s.data["people"] for s in response.steps[lost:])
     assert not response.done
+    return response, plant, lost
+
+
+def _turns(response: Response, since: int) -> list:
+    return [s for s in response.steps[since:] if s.tool == "actuation_locomotion" and s.arguments["action"] == "face"]
+
+
+def test_an_intruder_who_walked_behind_the_robot_out_of_the_lidars_view_is_found_by_looking_all_round(
+        facility) -> None:
+    """Intruder seed 6 (25 Dec): the intruder walked past the tracking robot's shoulder and paced
+    behind it, while the robot faced where they had been heading, look after look, for 17 s.
+    Here the lidar does not see them either (behind a machine the scan does not reach over)."""
+    response, _, lost = _walked_behind(facility, lidar=False)
+    turns = _turns(response, lost)
+    assert turns and all("all round" in s.thought for s in turns)
+
+
+def test_an_intruder_behind_the_robot_whom_the_lidar_sees_is_turned_to_at_once(facility) -> None:
+    """Intruder seed 1 (25 Dec): the intruder paced 1-3 m from the tracking robot, out of the
+    camera's 73 degrees, and the look all round turned the robot away from them; the lidar saw
+    them all along."""
+    response, plant, lost = _walked_behind(facility, lidar=True)
+    turns = _turns(response, lost)
+    assert len(turns) == 1 and "the lidar sees someone" in turns[0].thought
+    assert math.dist((turns[0].arguments["x"], turns[0].arguments["y"]), plant.person.xy) < 0.1
+    look = next(s for s in response.steps[lost:] if s.tool == "perception_person_detect")
+    assert look.data["lidar"][0]["distance_m"] == pytest.approx(2.0, abs=0.1)
 
 
 def test_an_intruder_lost_from_sight_is_fenced_in_at_once_and_searched_for_where_they_went(facility) -> None:
