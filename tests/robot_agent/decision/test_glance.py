@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from robot_agent.decision.glance import CHECK_S, GLANCE_M, GLANCE_MAX_S, IDENTIFY_M, LOST_S, Glance
+from robot_agent.decision.glance import CHECK_S, GLANCE_M, GLANCE_MAX_S, IDENTIFY_M, LIVE_S, LOST_S, Glance
 from robot_agent.decision.hazard_watch import HazardWatch
 from robot_agent.decision.shadow import MIN_VOTES
 from shared.facility import load_facility
@@ -127,3 +127,12 @@ def test_a_person_lost_beside_the_quality_lab_before_being_named_is_looked_for_i
     intent = glance.update(LOST_S + 0.5, watch, robot)
     assert glance.look is not None and glance.look.zone.id == "quality_lab"
     assert intent.goal == FACILITY.checkpoint("cp_lab").position
+
+
+def test_the_people_a_response_reads_are_the_tracks_seen_in_the_last_scans_named_or_not() -> None:
+    glance = Glance("g1_0", FACILITY)
+    glance.observe(0.0, [(24.0, 28.0), (30.0, 26.0)], peers={"g1_1": (40.0, 20.0)})
+    glance.tracks[0].done = True  # named: the response still wants to know where they stand
+    glance.observe(LIVE_S, [(30.1, 26.0), (40.3, 20.1)], peers={"g1_1": (40.0, 20.0)})  # (40.3, 20.1) is g1_1
+    assert glance.people(LIVE_S) == [(24.0, 28.0), (30.1, 26.0)]
+    assert glance.people(2 * LIVE_S) == [(30.1, 26.0)]
