@@ -5,7 +5,8 @@ it as that view's baseline (the baseline patrol, L3). Later looks profile every 
 along its axis and compare with the baseline's profile of the same stretch by arc length
 (`thermal.profile_against`), so the robot need not stand where it stood then; baseline
 samples over 30 degC under the pipe's nominal temperature read something else (a pipe beside
-it, the wall) and are no reference. A peak
+it, the wall) and are no reference; from other than the baseline's own pose, samples beside a
+hotter pipe in the image are not read either (they may read that pipe). A peak
 dT > tau_warning (15 degC) is a hot spot: its trend (dT/dt, time to T_limit) is tracked per
 position, the nearest valve or pump is named as the root cause, and one alert goes out per
 hot spot (again only if it cooled below the threshold and came back).
@@ -22,7 +23,9 @@ import numpy.typing as npt
 from robot_agent.decision.hazard_watch import HazardAlert
 from robot_agent.memory.baselines import BaselineStore, camera_yaw
 from robot_agent.perception.root_cause import root_cause
-from robot_agent.perception.thermal import TAU_WARNING_C, decode_frame, pipe_profile, profile_against
+from robot_agent.perception.thermal import (
+    TAU_WARNING_C, decode_frame, hotter_pipes, pipe_profile, profile_against, same_view,
+)
 from robot_agent.understanding.trend import HotSpotTracker
 from shared.facility import Facility
 from shared.messages import ThermalFrame
@@ -53,9 +56,12 @@ class ThermalWatch:
         # The baseline's image seen through this camera from the baseline's pose.
         base_frame = replace(frame, stamp=base.stamp, camera_position=base.camera_position,
                              camera_rotation=base.camera_rotation)
+        moved = not same_view(frame.camera_position, frame.camera_rotation, base.camera_position,
+                              base.camera_rotation)
         alerts = []
         for pipe in self.facility.pipes:
-            now_profile = pipe_profile(frame, pipe, temp_c=img)
+            masked_by = hotter_pipes(pipe, self.facility.pipes) if moved else ()
+            now_profile = pipe_profile(frame, pipe, temp_c=img, masked_by=masked_by)
             if not now_profile.visible:
                 continue
             delta = profile_against(now_profile, pipe_profile(base_frame, pipe, temp_c=base.temp_c),

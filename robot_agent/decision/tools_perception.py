@@ -8,6 +8,7 @@ thermal ones profile the latest thermal frame against the view's baseline (L3).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Annotated, Any
 
@@ -19,7 +20,8 @@ from robot_agent.memory.baselines import Baseline, MissingBaseline
 from robot_agent.memory.personnel import Match
 from robot_agent.perception.pipeline import Sighting
 from robot_agent.perception.thermal import (
-    TAU_WARNING_C, FloatImage, PipeProfile, ThermalFrameError, anomaly, decode_frame, pipe_profile, profile_against,
+    TAU_WARNING_C, FloatImage, PipeProfile, ThermalFrameError, anomaly, decode_frame, hotter_pipes, pipe_profile,
+    profile_against, same_view,
 )
 from robot_agent.understanding.fire_stage import SMOKE_DENSITIES, FireStageConfig
 from robot_agent.understanding.tracks import Track
@@ -217,29 +219,34 @@ def pipe_by_id(ctx: ToolContext, pipe_id: str) -> Pipe:
 
 @dataclass(frozen=True)
 class ThermalView:
-    """The latest thermal frame decoded, and the stored baseline of its view (None without one)."""
+    """The latest thermal frame decoded, the stored baseline of its view (None without one),
+    and the plant's pipes (a pixel beside a hotter one may read that pipe)."""
 
     frame: ThermalFrame
     image: FloatImage
     baseline: Baseline | None
+    pipes: Sequence[Pipe]
 
     def pipe_delta(self, pipe: Pipe) -> tuple[PipeProfile, str]:
         """(profile, reference) of dT along the visible part of a pipe; ToolError when it is out of view.
 
         Against the view's baseline where one is stored (read at the same arc length, so the
-        robot need not stand where it stood then), else against the pipe's nominal temperature.
+        robot need not stand where it stood then), else against the pipe's nominal temperature;
+        from other than the baseline's pose, samples beside a hotter pipe are not read.
         """
-        now = pipe_profile(self.frame, pipe, temp_c=self.image)
-        if not now.visible:
+        if not pipe_profile(self.frame, pipe, temp_c=self.image).visible:
             raise ToolError(f"pipe {pipe.id} is not in the thermal camera's view")
-        base = self.baseline
+        hotter, base = hotter_pipes(pipe, self.pipes), self.baseline
         if base is not None:
+            same = same_view(self.frame.camera_position, self.frame.camera_rotation, base.camera_position,
+                             base.camera_rotation)
+            now = pipe_profile(self.frame, pipe, temp_c=self.image, masked_by=() if same else hotter)
             base_frame = replace(self.frame, camera_position=base.camera_position, camera_rotation=base.camera_rotation)
             delta = profile_against(now, pipe_profile(base_frame, pipe, temp_c=base.temp_c))
             if delta.visible:
                 return delta, "baseline"
         nominal = np.full_like(self.image, pipe.nominal_temp)
-        return pipe_profile(self.frame, pipe, temp_c=self.image, baseline_c=nominal), "nominal"
+        return pipe_profile(self.frame, pipe, temp_c=self.image, baseline_c=nominal, masked_by=hotter), "nominal"
 
 
 def thermal_view(ctx: ToolContext) -> ThermalView:
@@ -257,7 +264,7 @@ def thermal_view(ctx: ToolContext) -> ThermalView:
             baseline = watch.baselines.for_frame(p.checkpoint, p.thermal)
         except MissingBaseline:
             pass  # profiled against the pipe's nominal temperature instead
-    return ThermalView(p.thermal, image, baseline)
+    return ThermalView(p.thermal, image, baseline, ctx.facility.pipes)
 
 
 def _peak(profile: PipeProfile) -> dict[str, Any]:

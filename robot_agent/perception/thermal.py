@@ -8,7 +8,8 @@
   dT > tau_warning (15 degC by default), its largest blob's bounding box.
 * `pipe_profile`: temperatures sampled along a pipe's 3D polyline (at the pipe's height),
   projected into the image with the frame's camera pose (OpenCV convention, camera to
-  facility) and intrinsics; only samples in front of the camera and inside the image count.
+  facility) and intrinsics; only samples in front of the camera and inside the image count,
+  and, seen from other than the baseline's pose, those clear of hotter pipes (`hotter_pipes`).
   The profile's peak (of dT when a baseline is given) gives a position on the pipe, which
   `robot_agent.perception.root_cause` matches to the facility's valves and pumps.
 """
@@ -16,11 +17,13 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 import numpy.typing as npt
+from scipy.spatial import cKDTree
 
 from robot_agent.perception.localize import project
 from shared.facility import Pipe
@@ -28,6 +31,14 @@ from shared.messages import ThermalFrame
 
 ZERO_C_CK = 27315
 """Centikelvin of 0 degC (TLinear)."""
+NEIGHBOUR_PX = 3.0
+"""A pipe's sample this near a hotter pipe's projection may read that pipe (pipes a pixel wide
+far off, and the optics' blur). From the baseline's own pose such a pixel reads the same mix as
+in the baseline; from another (baselines are kept per 45 degrees of heading) it need not: in
+trials the thermal-oil line seen along the rack from 38 m, 2 px from the steam main, read
+142 degC and was alerted as 80 degC over its baseline."""
+SAME_VIEW_M = 0.05
+SAME_VIEW_RAD = math.radians(0.5)
 MIN_PLAUSIBLE_C = -60.0
 """Colder than this no factory surface reads: a dead or mis-scaled frame (0 ck is -273 degC)."""
 MAX_PLAUSIBLE_C = 400.0
@@ -193,7 +204,7 @@ class PipeProfile:
 
 def pipe_profile(frame: ThermalFrame, pipe: Pipe, temp_c: npt.ArrayLike | None = None,
                  baseline_c: npt.ArrayLike | None = None, step: float = 0.05,
-                 min_depth: float = 0.3, smooth: int = 5) -> PipeProfile:
+                 min_depth: float = 0.3, smooth: int = 5, masked_by: Sequence[Pipe] = ()) -> PipeProfile:
     """Sample the image along the pipe's axis, projected with the frame's pose and intrinsics.
 
     Args:
@@ -204,6 +215,8 @@ def pipe_profile(frame: ThermalFrame, pipe: Pipe, temp_c: npt.ArrayLike | None =
         min_depth: samples nearer than this along the optical axis are dropped.
         smooth: the peak is taken on a moving average of this many samples (odd), so one
             noisy pixel does not move it; the values returned are not smoothed.
+        masked_by: pipes a pixel of this one may read instead (`hotter_pipes`): samples
+            within NEIGHBOUR_PX of where one of them projects are dropped.
     """
     img = decode_frame(frame) if temp_c is None else validate_image(temp_c)
     k = frame.intrinsics
@@ -214,6 +227,8 @@ def pipe_profile(frame: ThermalFrame, pipe: Pipe, temp_c: npt.ArrayLike | None =
     uv, z = project(k, frame.camera_rotation, frame.camera_position, world)
     u, v = uv[:, 0], uv[:, 1]
     ok = (z > min_depth) & (u >= 0) & (u < k.width) & (v >= 0) & (v < k.height)
+    if masked_by and ok.any():
+        ok[ok] = _clear_of(masked_by, frame, uv[ok], step, min_depth)
     s, world, u, v = s[ok], world[ok], u[ok], v[ok]
     cols = np.clip(u.astype(int), 0, k.width - 1)
     rows = np.clip(v.astype(int), 0, k.height - 1)
@@ -221,6 +236,33 @@ def pipe_profile(frame: ThermalFrame, pipe: Pipe, temp_c: npt.ArrayLike | None =
     delta = None if base is None else (temp - base[rows, cols])
     peak = _peak(s, delta if delta is not None else temp, smooth)
     return PipeProfile(pipe.id, s, world, np.stack([u, v], axis=1), temp, delta, peak)
+
+
+def hotter_pipes(pipe: Pipe, plant_pipes: Sequence[Pipe]) -> list[Pipe]:
+    """The plant's pipes that run hotter than `pipe`: a pixel of `pipe` beside one of them may
+    read it, and so read hot."""
+    return [q for q in plant_pipes if q.nominal_temp > pipe.nominal_temp]
+
+
+def same_view(a_position: Sequence[float], a_rotation: Sequence[float], b_position: Sequence[float],
+              b_rotation: Sequence[float]) -> bool:
+    """Whether two camera poses see the plant the same way, pixel for pixel (SAME_VIEW_M, SAME_VIEW_RAD)."""
+    ra, rb = np.reshape(a_rotation, (3, 3)), np.reshape(b_rotation, (3, 3))
+    turn = math.acos(float(np.clip((np.trace(ra.T @ rb) - 1.0) / 2.0, -1.0, 1.0)))
+    return math.dist(a_position, b_position) <= SAME_VIEW_M and turn <= SAME_VIEW_RAD
+
+
+def _clear_of(pipes: Sequence[Pipe], frame: ThermalFrame, uv: npt.NDArray[np.float64], step: float,
+              min_depth: float) -> npt.NDArray[np.bool_]:
+    """Which pixels `uv` lie farther than NEIGHBOUR_PX from where every one of `pipes` projects."""
+    clear = np.ones(len(uv), dtype=bool)
+    for other in pipes:
+        _, world = other.axis_samples(step)
+        ouv, oz = project(frame.intrinsics, frame.camera_rotation, frame.camera_position, world)
+        ouv = ouv[oz > min_depth]
+        if len(ouv):
+            clear &= cKDTree(ouv).query(uv, distance_upper_bound=NEIGHBOUR_PX)[0] > NEIGHBOUR_PX
+    return clear
 
 
 def _peak(s: npt.NDArray[np.float64], vals: npt.NDArray[np.float32], smooth: int) -> int:

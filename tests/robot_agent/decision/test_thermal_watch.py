@@ -63,3 +63,31 @@ def test_a_dead_frame_reading_absolute_zero_is_refused(views: Dataset, tmp_path)
     watch = ThermalWatch(load_facility("default"), BaselineStore(tmp_path / "b"))
     with pytest.raises(ThermalFrameError):
         watch.inspect(lab["checkpoint"], bad, 1.0)
+
+
+def _look(facility, camera: tuple[float, float, float], target: tuple[float, float, float], stamp: float,
+          spot=None) -> ThermalFrame:
+    from tests.robot_agent.decision.fakes import looking_at, thermal_frame
+    return thermal_frame(facility, camera, looking_at(camera, target), stamp, spot)
+
+
+def test_a_pipe_beside_a_hotter_one_in_the_image_is_not_read_from_another_pose_than_the_baselines(tmp_path) -> None:
+    """Along the rack the three pipes lie pixels apart, and from another pose the thermal-oil
+    line's pixels read the steam main: 85 degC over baseline, a false alert (trials, 25 Dec)."""
+    facility = load_facility("default")
+    watch = ThermalWatch(facility, BaselineStore(tmp_path))
+    rack = (20.0, 28.0, 3.4)
+    assert watch.inspect("cp", _look(facility, (40.0, 22.0, 1.33), rack, 0.0), 0.0) == []
+    assert watch.inspect("cp", _look(facility, (40.3, 22.2, 1.33), rack, 10.0), 10.0) == []
+
+
+def test_a_hot_valve_seen_from_another_pose_is_still_found_and_named(tmp_path) -> None:
+    from tests.robot_agent.decision.fakes import FakeHotSpot
+    facility = load_facility("default")
+    oil = next(p for p in facility.pipes if p.id == "pipe_thermal_oil")
+    valve = (30.0, 28.0, 3.4)
+    watch = ThermalWatch(facility, BaselineStore(tmp_path))
+    assert watch.inspect("cp", _look(facility, (36.0, 24.0, 1.4), valve, 0.0), 0.0) == []
+    alerts = watch.inspect("cp", _look(facility, (36.3, 24.3, 1.4), valve, 10.0, FakeHotSpot(oil, "valve_oil_02", 40.0)),
+                           10.0)
+    assert len(alerts) == 1 and "valve_oil_02" in alerts[0].summary and "dT 40.0" in alerts[0].summary
