@@ -23,6 +23,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede im
 
 import argparse
 import dataclasses
+import faulthandler
 import logging
 import math
 import signal
@@ -791,6 +792,7 @@ def _check_bms_args(p: argparse.ArgumentParser, a: argparse.Namespace, facility:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of `python -m fleet.sim`; returns the exit status."""
     logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
+    faulthandler.enable()  # a native crash (MuJoCo, Mesa) prints every thread's stack into the run's log
     config, transport = parse_args(argv)
     stop = threading.Event()
 

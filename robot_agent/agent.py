@@ -9,6 +9,7 @@ alerted. `python -m robot_agent --id g1_0 ...`.
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import logging
 import math
 import os
@@ -709,6 +710,7 @@ def main(argv: list[str] | None = None) -> int:
     config, args = parse_args(argv)
     logging.basicConfig(level=logging.INFO,
                         format=f"%(asctime)s {config.robot_id} %(levelname)s %(message)s")
+    faulthandler.enable()  # a native crash (onnxruntime, OpenCV) prints every thread's stack into the run's log
     try:
         facility = load_facility(config.facility)
         transport = transport_from_args(args)
