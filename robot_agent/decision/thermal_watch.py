@@ -15,7 +15,7 @@ hot spot (again only if it cooled below the threshold and came back).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
@@ -23,9 +23,7 @@ import numpy.typing as npt
 from robot_agent.decision.hazard_watch import HazardAlert
 from robot_agent.memory.baselines import BaselineStore, camera_yaw
 from robot_agent.perception.root_cause import root_cause
-from robot_agent.perception.thermal import (
-    TAU_WARNING_C, decode_frame, hotter_pipes, pipe_profile, profile_against, same_view,
-)
+from robot_agent.perception.thermal import TAU_WARNING_C, decode_frame, pipe_profile, profile_against
 from robot_agent.understanding.trend import HotSpotTracker
 from shared.facility import Facility
 from shared.messages import ThermalFrame
@@ -53,18 +51,13 @@ class ThermalWatch:
             self.baselines.capture(checkpoint_id, frame)
             return []
         base = self.baselines.for_frame(checkpoint_id, frame)
-        # The baseline's image seen through this camera from the baseline's pose.
-        base_frame = replace(frame, stamp=base.stamp, camera_position=base.camera_position,
-                             camera_rotation=base.camera_rotation)
-        moved = not same_view(frame.camera_position, frame.camera_rotation, base.camera_position,
-                              base.camera_rotation)
         alerts = []
         for pipe in self.facility.pipes:
-            masked_by = hotter_pipes(pipe, self.facility.pipes) if moved else ()
-            now_profile = pipe_profile(frame, pipe, temp_c=img, masked_by=masked_by)
+            now_profile = pipe_profile(frame, pipe, temp_c=img,
+                                       masked_by=base.confusable(frame, pipe, self.facility.pipes))
             if not now_profile.visible:
                 continue
-            delta = profile_against(now_profile, pipe_profile(base_frame, pipe, temp_c=base.temp_c),
+            delta = profile_against(now_profile, base.pipe_profile(frame, pipe),
                                     min_reference_c=pipe.nominal_temp - REFERENCE_BELOW_NOMINAL_C)
             if not delta.visible:
                 continue

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Annotated, Any
 
 import numpy as np
@@ -21,7 +21,7 @@ from robot_agent.memory.personnel import Match
 from robot_agent.perception.pipeline import Sighting
 from robot_agent.perception.thermal import (
     TAU_WARNING_C, FloatImage, PipeProfile, ThermalFrameError, anomaly, decode_frame, hotter_pipes, pipe_profile,
-    profile_against, same_view,
+    profile_against,
 )
 from robot_agent.understanding.fire_stage import SMOKE_DENSITIES, FireStageConfig
 from robot_agent.understanding.tracks import Track
@@ -234,19 +234,17 @@ class ThermalView:
         robot need not stand where it stood then), else against the pipe's nominal temperature;
         from other than the baseline's pose, samples beside a hotter pipe are not read.
         """
-        if not pipe_profile(self.frame, pipe, temp_c=self.image).visible:
-            raise ToolError(f"pipe {pipe.id} is not in the thermal camera's view")
-        hotter, base = hotter_pipes(pipe, self.pipes), self.baseline
+        base = self.baseline
         if base is not None:
-            same = same_view(self.frame.camera_position, self.frame.camera_rotation, base.camera_position,
-                             base.camera_rotation)
-            now = pipe_profile(self.frame, pipe, temp_c=self.image, masked_by=() if same else hotter)
-            base_frame = replace(self.frame, camera_position=base.camera_position, camera_rotation=base.camera_rotation)
-            delta = profile_against(now, pipe_profile(base_frame, pipe, temp_c=base.temp_c))
+            now = pipe_profile(self.frame, pipe, temp_c=self.image, masked_by=base.confusable(self.frame, pipe, self.pipes))
+            delta = profile_against(now, base.pipe_profile(self.frame, pipe))
             if delta.visible:
                 return delta, "baseline"
-        nominal = np.full_like(self.image, pipe.nominal_temp)
-        return pipe_profile(self.frame, pipe, temp_c=self.image, baseline_c=nominal, masked_by=hotter), "nominal"
+        nominal = pipe_profile(self.frame, pipe, temp_c=self.image, baseline_c=np.full_like(self.image, pipe.nominal_temp),
+                               masked_by=hotter_pipes(pipe, self.pipes))
+        if not nominal.visible:
+            raise ToolError(f"pipe {pipe.id} is not in the thermal camera's view (or only beside a hotter pipe)")
+        return nominal, "nominal"
 
 
 def thermal_view(ctx: ToolContext) -> ThermalView:

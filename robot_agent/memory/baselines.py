@@ -17,14 +17,18 @@ import math
 import os
 import re
 import tempfile
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Iterable
 
 import numpy as np
 import numpy.typing as npt
 
-from robot_agent.perception.thermal import decode_frame, validate_image
+from robot_agent.perception.thermal import (
+    PipeProfile, decode_frame, hotter_pipes, pipe_profile, same_view, validate_image,
+)
+from shared.facility import Pipe
 from shared.messages import ThermalFrame
 
 INDEX = "index.json"
@@ -59,6 +63,21 @@ class Baseline:
     stamp: float
     camera_position: tuple[float, float, float]
     camera_rotation: tuple[float, ...]
+
+    def pipe_profile(self, frame: ThermalFrame, pipe: Pipe) -> PipeProfile:
+        """The pipe's profile in this baseline's image, seen through `frame`'s camera from the
+        baseline's pose (to compare with the frame's own by arc length, `profile_against`)."""
+        seen_then = replace(frame, stamp=self.stamp, camera_position=self.camera_position,
+                            camera_rotation=self.camera_rotation)
+        return pipe_profile(seen_then, pipe, temp_c=self.temp_c)
+
+    def confusable(self, frame: ThermalFrame, pipe: Pipe, plant_pipes: Sequence[Pipe]) -> list[Pipe]:
+        """The pipes a sample of `pipe` in `frame` may read instead (`pipe_profile`'s `masked_by`):
+        none from this baseline's own pose, where a pixel mixes what it mixed then; else the
+        hotter ones (`hotter_pipes`)."""
+        if same_view(frame.camera_position, frame.camera_rotation, self.camera_position, self.camera_rotation):
+            return []
+        return hotter_pipes(pipe, plant_pipes)
 
 
 def _atomic_write(path: Path, write) -> None:
